@@ -1,0 +1,39 @@
+# Two set-up commands: `make train` and `make test`. Both create or update .venv first.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.pccl-installed
+PACKAGES := src/pccl_msgs_py src/pccl_sim_bridge src/pccl_curriculum src/pccl_agent
+ARGS ?=
+
+.PHONY: venv train test lint bench clean-venv
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/setup.py)
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade "pip>=24"
+	$(PY) -m pip install --quiet -r requirements.txt -r requirements-dev.txt
+	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e $(p))
+	touch $@
+
+## Train on the embedded simulator with the paper's defaults (pass flags with ARGS="...").
+train: $(STAMP)
+	$(PY) -m pccl_agent.train $(ARGS)
+
+## Run the whole test suite (unit, ROS graph over real DDS, end-to-end smoke).
+test: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m pytest $(ARGS)
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
+
+## Speed benchmarks (not tests); figures go to docs/benchmarks.md.
+bench: $(STAMP)
+	$(PY) benchmarks/bench_sim.py
+	$(PY) benchmarks/bench_ros_lockstep.py
+
+clean-venv:
+	rm -rf $(VENV)

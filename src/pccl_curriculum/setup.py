@@ -1,0 +1,27 @@
+"""ament_python build of pccl_curriculum; also installs with pip into a virtual environment."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "pccl_curriculum"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "tests"]),
+    package_data={PACKAGE: []},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="PCCL reach stack maintainers",
+    maintainer_email="maintainers@pccl-reach.dev",
+    description="Precision curricula for PCCL: decay schedules and the node that latches epsilon.",
+    license="BSD-3-Clause",
+    entry_points={"console_scripts": ["curriculum_node = pccl_curriculum.curriculum_node:main"]},
+)

@@ -1,0 +1,101 @@
+"""Message <-> numpy conversion with validation, shared by every node and client.
+
+Everything that arrives from the graph is untrusted: each parser raises ContractError
+with a sentence a user can act on, and never returns a partially valid value.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+
+from pccl_msgs_py.contract import BASE_FRAME, JOINT_NAMES, ContractError, order_by_name
+
+QUAT_NORM_TOLERANCE = 1e-3
+"""How far from 1 a received quaternion's norm may be before it is refused."""
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds (exact, orderable)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds as a builtin_interfaces/Time."""
+    if ns < 0:
+        raise ContractError(f"a stamp cannot be negative, got {ns} ns")
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def joint_state_msg(positions: np.ndarray, stamp: Time, velocities: np.ndarray | None = None,
+                    efforts: np.ndarray | None = None) -> JointState:
+    """A JointState in UR driver names for ``positions`` (6,) rad."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = ""
+    msg.name = list(JOINT_NAMES)
+    msg.position = [float(v) for v in positions]
+    if velocities is not None:
+        msg.velocity = [float(v) for v in velocities]
+    if efforts is not None:
+        msg.effort = [float(v) for v in efforts]
+    return msg
+
+
+def increment_msg(increment: np.ndarray, stamp: Time) -> JointState:
+    """A ``pccl/joint_increment`` command for ``increment`` (6,) rad in JOINT_NAMES order."""
+    return joint_state_msg(increment, stamp)
+
+
+def joint_positions_from_msg(msg: JointState, what: str = "joint_states") -> np.ndarray:
+    """The six positions of ``msg`` in JOINT_NAMES order (map by name, never by index)."""
+    return order_by_name(list(msg.name), list(msg.position), what)
+
+
+def increment_from_msg(msg: JointState) -> np.ndarray:
+    """The increment (6,) rad of a ``pccl/joint_increment`` command, validated."""
+    if len(msg.position) == 0:
+        raise ContractError("pccl/joint_increment: 'position' is empty (increments go there)")
+    return order_by_name(list(msg.name), list(msg.position), "pccl/joint_increment")
+
+
+def pose_msg(position: np.ndarray, quat_xyzw: np.ndarray, stamp: Time,
+             frame_id: str = BASE_FRAME) -> PoseStamped:
+    """A PoseStamped from a position (3,) m and a unit quaternion (4,) in xyzw order."""
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    p = msg.pose.position
+    p.x, p.y, p.z = (float(v) for v in position)
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in quat_xyzw)
+    return msg
+
+
+def pose_from_msg(msg: PoseStamped, expected_frame: str = BASE_FRAME,
+                  what: str = "pose") -> tuple[np.ndarray, np.ndarray]:
+    """(position (3,), unit quaternion xyzw (4,)) of ``msg``, validated.
+
+    Refuses another frame than ``expected_frame`` (this stack does no TF lookups), any
+    non-finite value, and a quaternion whose norm is off 1 by more than
+    QUAT_NORM_TOLERANCE; a nearly unit quaternion is renormalised.
+    """
+    if msg.header.frame_id != expected_frame:
+        raise ContractError(
+            f"{what}: frame_id '{msg.header.frame_id}' is not '{expected_frame}'; "
+            f"transform the pose into '{expected_frame}' before sending it"
+        )
+    p, o = msg.pose.position, msg.pose.orientation
+    position = np.array([p.x, p.y, p.z], dtype=np.float64)
+    quat = np.array([o.x, o.y, o.z, o.w], dtype=np.float64)
+    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quat))):
+        raise ContractError(f"{what}: non-finite values in position {position} or "
+                            f"orientation {quat}")
+    norm = float(np.linalg.norm(quat))
+    if not math.isclose(norm, 1.0, abs_tol=QUAT_NORM_TOLERANCE):
+        raise ContractError(f"{what}: orientation quaternion has norm {norm:.6f}, not 1")
+    return position, quat / norm

@@ -1,0 +1,45 @@
+"""Spinning that ends on SIGINT/SIGTERM and stays fast.
+
+``EventsExecutor`` gives ~3-4x the lockstep rate of the default executor here, but its
+``spin()`` neither returns nor raises on SIGINT (measured: it busy-loops at ~95% CPU after
+the context is shut down). ``spin_once`` in a loop guarded by ``rclpy.ok`` does both.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from rclpy.context import Context
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+import rclpy
+
+
+def make_executor(*nodes: Node, context: Context | None = None) -> EventsExecutor:
+    """An EventsExecutor holding ``nodes`` (use it from one thread only: see GOTCHAS)."""
+    executor = EventsExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    return executor
+
+
+def spin_until_shutdown(executor: EventsExecutor, context: Context | None = None,
+                        poll_s: float = 0.1) -> None:
+    """Spin until the context shuts down (rclpy's SIGINT/SIGTERM handlers do that)."""
+    while rclpy.ok(context=context):
+        executor.spin_once(timeout_sec=poll_s)
+
+
+def spin_until(executor: EventsExecutor, done: Callable[[], bool], timeout_s: float,
+               poll_s: float = 0.01) -> bool:
+    """Spin until ``done()`` or ``timeout_s`` elapses; returns ``done()``. Never unbounded."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return False
+        executor.spin_once(timeout_sec=min(poll_s, remaining))
+    return True

@@ -1,0 +1,121 @@
+"""Reachable goal poses: uniform joint angles within sampling limits -> FK.
+
+Sampling in joint space (the paper's recipe) guarantees every goal is reachable. With the
+wrist coupling on, wrist_1 follows shoulder_lift and elbow as in the paper's action
+equation, so goals have the same fixed tool roll that the coupled policy can reach.
+Poses whose forearm, wrist or tool would be below the table plane are rejected.
+No MuJoCo here: the agent uses this module.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pccl_msgs_py.contract import NUM_JOINTS, POSITION_LIMITS
+from pccl_sim_bridge.kinematics import UR5eKinematics
+
+PI = math.pi
+
+DEFAULT_SAMPLING_LOWER = (-PI, -PI, -0.9 * PI, -PI, -PI, -PI)
+DEFAULT_SAMPLING_UPPER = (PI, 0.0, 0.9 * PI, PI, PI, PI)
+"""Default sampling box (rad). shoulder_pan and the wrists: one full turn; shoulder_lift
+in [-pi, 0] keeps the upper arm above the shoulder's horizontal plane; the elbow stays 18
+degrees off its +-pi self-collision stops. wrist_1 is ignored while the coupling is on."""
+
+
+def paper_wrist_1(shoulder_lift: float | np.ndarray, elbow: float | np.ndarray
+                  ) -> float | np.ndarray:
+    """wrist_1 from the paper's action equation (its a_4), applied to joint angles.
+
+    a_4 = -pi - a_2 if |pi/2 + a_2| + a_3 >= pi, else -a_3 - a_2. The ``else`` branch keeps
+    shoulder_lift + elbow + wrist_1 = 0, so the wrist_1 axis (and the tool roll) stays fixed;
+    note the paper's first branch is discontinuous with it where the condition flips.
+    """
+    lift = np.asarray(shoulder_lift, dtype=np.float64)
+    elb = np.asarray(elbow, dtype=np.float64)
+    out = np.where(np.abs(PI / 2 + lift) + elb >= PI, -PI - lift, -elb - lift)
+    return float(out) if out.ndim == 0 else out
+
+
+def couple_wrist(q: np.ndarray, limits: np.ndarray = POSITION_LIMITS) -> np.ndarray:
+    """``q`` (..., 6) with wrist_1 set by the paper's coupling, clamped to its limits."""
+    q = np.array(q, dtype=np.float64, copy=True)
+    q[..., 3] = np.clip(paper_wrist_1(q[..., 1], q[..., 2]), limits[3, 0], limits[3, 1])
+    return q
+
+
+@dataclass
+class GoalSamplerConfig:
+    """How goals are drawn; one field per ROS parameter / CLI flag."""
+
+    sampling_lower: tuple[float, ...] = DEFAULT_SAMPLING_LOWER
+    """Lower bound of the uniform joint-angle box (rad), JOINT_NAMES order."""
+    sampling_upper: tuple[float, ...] = DEFAULT_SAMPLING_UPPER
+    """Upper bound of the uniform joint-angle box (rad), JOINT_NAMES order."""
+    wrist_coupling: bool = True
+    """Set wrist_1 from shoulder_lift and elbow as the paper's action equation does."""
+    table_height: float = 0.0
+    """Height of the table plane in base_link (m); the robot stands on it."""
+    min_clearance: float = 0.05
+    """Forearm, wrists and tool0 must stay this far above the table (m)."""
+    max_tries: int = 10_000
+    """Rejection-sampling attempts before giving up with an error."""
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first invalid field."""
+        lower = np.asarray(self.sampling_lower, dtype=np.float64)
+        upper = np.asarray(self.sampling_upper, dtype=np.float64)
+        for name, arr in (("sampling_lower", lower), ("sampling_upper", upper)):
+            if arr.shape != (NUM_JOINTS,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} must be {NUM_JOINTS} finite angles, got {arr.tolist()}")
+        if np.any(lower > upper):
+            raise ValueError("sampling_lower must be <= sampling_upper on every joint")
+        if np.any(lower < POSITION_LIMITS[:, 0]) or np.any(upper > POSITION_LIMITS[:, 1]):
+            raise ValueError("sampling_lower/sampling_upper must lie inside the joint limits")
+        if not math.isfinite(self.table_height) or not math.isfinite(self.min_clearance):
+            raise ValueError("table_height and min_clearance must be finite")
+        if self.max_tries < 1:
+            raise ValueError(f"max_tries must be >= 1, got {self.max_tries}")
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A reachable goal: the joint angles it came from and the tool pose they give."""
+
+    joint_positions: np.ndarray  # (6,) rad
+    position: np.ndarray  # (3,) m in base_link
+    quat_xyzw: np.ndarray  # (4,)
+
+
+class GoalSampler:
+    """Draws goals from its own seeded generator; same seed, same goals."""
+
+    def __init__(self, config: GoalSamplerConfig | None = None,
+                 kinematics: UR5eKinematics | None = None, seed: int = 0) -> None:
+        self.config = config or GoalSamplerConfig()
+        self.config.validate()
+        self.kinematics = kinematics or UR5eKinematics()
+        self._lower = np.asarray(self.config.sampling_lower, dtype=np.float64)
+        self._upper = np.asarray(self.config.sampling_upper, dtype=np.float64)
+        self.rng = np.random.default_rng(seed)
+
+    def is_valid(self, q: np.ndarray) -> bool:
+        """True when every checked frame clears the table by ``min_clearance``."""
+        floor = self.config.table_height + self.config.min_clearance
+        return bool(np.all(self.kinematics.frame_heights(q) >= floor))
+
+    def sample(self) -> Goal:
+        """One goal; raises RuntimeError if ``max_tries`` draws all hit the table."""
+        for _ in range(self.config.max_tries):
+            q = self.rng.uniform(self._lower, self._upper)
+            if self.config.wrist_coupling:
+                q = couple_wrist(q)
+            if self.is_valid(q):
+                pose = self.kinematics.fk(q)
+                return Goal(q, pose.position, pose.quat_xyzw)
+        raise RuntimeError(
+            f"no valid goal in {self.config.max_tries} draws: the sampling box "
+            f"{self._lower.tolist()}..{self._upper.tolist()} is (nearly) all below the table")

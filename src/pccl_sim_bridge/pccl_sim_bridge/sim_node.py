@@ -1,0 +1,157 @@
+"""``sim_node``: the arm node of the contract over the MuJoCo UR5e.
+
+Lockstep: each ``pccl/joint_increment`` command is validated, applied (clamped to the
+per-step maximum and to the joint limits) and answered with a ``joint_states`` and a
+``pccl/ee_pose`` message carrying the command's stamp. A refused command (NaN/inf, wrong
+count, unknown or duplicate names, a stamp not newer than the last accepted one) moves
+nothing, gets no answer, and is reported once as a warning and on ``pccl/arm_status``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+import rclpy
+from pccl_msgs_py import contract
+from pccl_msgs_py.contract import ContractError
+from pccl_msgs_py.conversions import (
+    increment_from_msg,
+    joint_state_msg,
+    pose_msg,
+    stamp_to_ns,
+)
+from pccl_msgs_py.params import InvalidParameterError, declare_config, describe_config
+from pccl_msgs_py.qos import LOCKSTEP_QOS, STATUS_QOS
+from pccl_msgs_py.spinning import make_executor, spin_until_shutdown
+from pccl_sim_bridge.kinematics import UR5eKinematics
+from pccl_sim_bridge.simulator import SimConfig, StepReport, UR5eSim
+
+IDLE_AFTER_S = 0.5
+"""With no command for this long, the node publishes its state at ``idle_publish_hz``."""
+
+
+class SimArmNode(Node):
+    """Serves the arm side of the contract from a simulated UR5e."""
+
+    def __init__(self, namespace: str = "") -> None:
+        super().__init__("sim_node", namespace=namespace)
+        self.config: SimConfig = declare_config(self, SimConfig, skip=("urdf_path",))
+        idle_hz = self.declare_parameter("idle_publish_hz", 10.0).value
+        if not (isinstance(idle_hz, float) and idle_hz >= 0.0):
+            raise InvalidParameterError(f"parameter 'idle_publish_hz' must be >= 0, got {idle_hz}")
+        self.sim = UR5eSim(self.config)
+        self.kinematics = UR5eKinematics()
+        self._last_stamp_ns = -1
+        self._last_command_time = 0.0
+        self._report = self.sim.reset()
+
+        self._joint_pub = self.create_publisher(JointState, contract.JOINT_STATES_TOPIC,
+                                                LOCKSTEP_QOS)
+        self._pose_pub = self.create_publisher(PoseStamped, contract.EE_POSE_TOPIC, LOCKSTEP_QOS)
+        self._status_pub = self.create_publisher(DiagnosticStatus, contract.ARM_STATUS_TOPIC,
+                                                 STATUS_QOS)
+        self.create_subscription(JointState, contract.JOINT_INCREMENT_TOPIC, self._on_increment,
+                                 LOCKSTEP_QOS)
+        self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
+        if idle_hz > 0:
+            self.create_timer(1.0 / idle_hz, self._on_idle_timer)
+        self.get_logger().info(
+            f"UR5e sim ready: mode={self.config.mode}, control_period={self.config.control_period}"
+            f" s, initial_pose={list(self.config.initial_pose)}")
+
+    # -- commands ----------------------------------------------------------------------
+    def _on_increment(self, msg: JointState) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        try:
+            increment = increment_from_msg(msg)
+        except ContractError as exc:
+            self._refuse(stamp_ns, str(exc))
+            return
+        if stamp_ns <= self._last_stamp_ns:
+            self._refuse(stamp_ns, f"stale or repeated stamp {stamp_ns} ns (last accepted "
+                                   f"{self._last_stamp_ns} ns): every command needs a newer stamp")
+            return
+        self._last_stamp_ns = stamp_ns
+        self._last_command_time = time.monotonic()
+        self._report = self.sim.step(increment)
+        if self._report.step_clamped:
+            self._warn(stamp_ns, f"increment {increment.tolist()} exceeds the per-step maximum "
+                                 f"{self.config.max_step:.4f} rad: clamped", clamped=True)
+        self._publish_state(msg.header.stamp)
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        self._report = self.sim.reset()
+        self._publish_state(self.get_clock().now().to_msg())
+        response.success = True
+        response.message = f"at initial pose {list(self.config.initial_pose)}"
+        return response
+
+    def _on_idle_timer(self) -> None:
+        if time.monotonic() - self._last_command_time >= IDLE_AFTER_S:
+            self._publish_state(self.get_clock().now().to_msg())
+
+    # -- answers -----------------------------------------------------------------------
+    def _publish_state(self, stamp) -> None:
+        report: StepReport = self._report
+        pose = self.kinematics.fk(report.position)
+        self._joint_pub.publish(joint_state_msg(report.position, stamp, report.velocity,
+                                                report.effort))
+        self._pose_pub.publish(pose_msg(pose.position, pose.quat_xyzw, stamp))
+
+    def _refuse(self, stamp_ns: int, reason: str) -> None:
+        self._warn(stamp_ns, f"command refused, arm not moved: {reason}", clamped=False)
+
+    def _warn(self, stamp_ns: int, text: str, clamped: bool) -> None:
+        self.get_logger().warning(text)
+        status = DiagnosticStatus(level=DiagnosticStatus.WARN, name=self.get_fully_qualified_name(),
+                                  message=text, hardware_id="ur5e_sim")
+        status.values = [KeyValue(key="stamp_ns", value=str(stamp_ns)),
+                         KeyValue(key="moved", value="true" if clamped else "false")]
+        self._status_pub.publish(status)
+
+
+def build_arg_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sim_node",
+        description=describe_config(SimConfig, "Simulated UR5e arm node (MuJoCo, lockstep).")
+        + "\n  idle_publish_hz (default 10.0)\n      State rate while no command arrives (0 = off).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--namespace", default="",
+                        help="namespace of the contract topics, e.g. /arm_left")
+    return parser
+
+
+def main(args: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if args is None else args
+    ros_args_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    cli = build_arg_parser().parse_args(argv[:ros_args_at])
+    rclpy.init(args=["sim_node", *argv[ros_args_at:]])
+    node = None
+    try:
+        node = SimArmNode(namespace=cli.namespace)
+        spin_until_shutdown(make_executor(node))
+    except InvalidParameterError as exc:
+        print(f"sim_node: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

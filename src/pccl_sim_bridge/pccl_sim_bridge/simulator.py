@@ -1,0 +1,284 @@
+"""A ROS-free MuJoCo UR5e that applies joint increments, in two modes.
+
+``dynamic``: position servos with gravity compensation (as UR's own controller does); the
+increment becomes a new setpoint that is ramped at no more than the joint velocity limit,
+and physics runs until the joints settle or the control period ends. ``kinematic``: ideal
+tracking (the joints jump to the setpoint), for fast experiments. Both clamp every
+increment to the per-step maximum and every setpoint to the joint limits (never wrapped).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from pccl_msgs_py.contract import (
+    JOINT_NAMES,
+    MAX_EFFORT,
+    MAX_JOINT_VELOCITY,
+    MAX_STEP_RAD,
+    NUM_JOINTS,
+    PAPER_INITIAL_POSE,
+    POSITION_LIMITS,
+    validate_joint_vector,
+)
+from pccl_sim_bridge.description import ur5e_urdf_path
+
+MODES = ("dynamic", "kinematic")
+
+
+@dataclass
+class SimConfig:
+    """Simulator settings; the sim node declares one ROS parameter per field."""
+
+    mode: str = "dynamic"
+    """'dynamic' (servos, gravity, settling) or 'kinematic' (ideal tracking)."""
+    control_period: float = 0.5
+    """Most simulated seconds one step may take (s). Must cover a full pi/6 ramp at the
+    velocity limit (1/6 s) plus settling."""
+    timestep: float = 0.002
+    """Physics substep (s)."""
+    substeps_per_check: int = 5
+    """Substeps run in C between two settle checks; one setpoint update per check."""
+    settle_position_tol: float = 1e-3
+    """A step is settled when every joint is this close to its setpoint (rad) ..."""
+    settle_velocity_tol: float = 0.02
+    """... and moves slower than this (rad/s)."""
+    servo_kp: tuple[float, ...] = (8000.0, 8000.0, 8000.0, 2000.0, 2000.0, 2000.0)
+    """Position servo stiffness per joint (Nm/rad)."""
+    servo_damping_ratio: float = 1.0
+    """Servo damping as a ratio of critical, at the initial pose's joint inertia."""
+    armature: float = 0.1
+    """Rotor inertia reflected at each joint (kg m^2), as in common UR5e models."""
+    initial_pose: tuple[float, ...] = tuple(PAPER_INITIAL_POSE.tolist())
+    """Joint angles (rad) that reset() returns to: the paper's start pose by default."""
+    max_acceleration: float = 40.0
+    """Joint acceleration bound (rad/s^2) used to time each move."""
+    max_step: float = MAX_STEP_RAD
+    """Largest joint change per step (rad); bigger increments are clamped to it."""
+    position_noise_std: float = 0.0
+    """Std of Gaussian noise added to reported joint positions (rad); 0 = exact."""
+    seed: int = 0
+    """Seed of the simulator's own randomness (sensor noise)."""
+    urdf_path: str = ""
+    """Robot description to load; empty = the shipped UR5e."""
+    limits: np.ndarray = field(default_factory=lambda: POSITION_LIMITS.copy())
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first field that is out of range."""
+        if self.mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got '{self.mode}'")
+        if not (self.timestep > 0 and math.isfinite(self.timestep)):
+            raise ValueError(f"timestep must be > 0, got {self.timestep}")
+        if not (0 < self.max_step <= MAX_STEP_RAD + 1e-12):
+            raise ValueError(f"max_step must be in (0, pi/6], got {self.max_step}")
+        min_period = self.max_step / float(np.min(MAX_JOINT_VELOCITY))
+        if not (math.isfinite(self.control_period) and self.control_period >= min_period):
+            raise ValueError(
+                f"control_period must be >= {min_period:.4f} s (max_step at the joint velocity "
+                f"limit), got {self.control_period}")
+        if self.substeps_per_check < 1:
+            raise ValueError(f"substeps_per_check must be >= 1, got {self.substeps_per_check}")
+        if not (self.settle_position_tol > 0 and self.settle_velocity_tol > 0):
+            raise ValueError("settle_position_tol and settle_velocity_tol must be > 0")
+        if len(self.servo_kp) != NUM_JOINTS or min(self.servo_kp) <= 0:
+            raise ValueError(f"servo_kp must be {NUM_JOINTS} positive gains, got {self.servo_kp}")
+        if self.servo_damping_ratio <= 0 or self.armature < 0:
+            raise ValueError("servo_damping_ratio must be > 0 and armature >= 0")
+        if not (self.position_noise_std >= 0 and math.isfinite(self.position_noise_std)):
+            raise ValueError(f"position_noise_std must be >= 0, got {self.position_noise_std}")
+        q0 = np.asarray(self.initial_pose, dtype=np.float64)
+        if q0.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"initial_pose must be {NUM_JOINTS} finite angles, got {q0.tolist()}")
+        if np.any(q0 < self.limits[:, 0]) or np.any(q0 > self.limits[:, 1]):
+            raise ValueError(f"initial_pose {q0.tolist()} is outside the joint limits")
+
+
+@dataclass
+class StepReport:
+    """What one step did: the state after it and how the command was limited."""
+
+    position: np.ndarray  # (6,) rad, as reported (with sensor noise if configured)
+    velocity: np.ndarray  # (6,) rad/s
+    effort: np.ndarray  # (6,) Nm, actuator forces
+    setpoint: np.ndarray  # (6,) rad, the target after clamping
+    step_clamped: bool  # some |increment| exceeded max_step and was cut to it
+    limit_clamped: bool  # some setpoint would have crossed a joint limit
+    settled: bool  # dynamic: joints reached the setpoint within tolerance in time
+    sim_time: float  # simulated seconds this step took
+
+
+def clamp_setpoint(setpoint: np.ndarray, increment: np.ndarray, max_step: float,
+                   limits: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+    """New setpoint from ``increment`` (6,): cut to +-max_step, then into ``limits`` (6, 2).
+
+    Returns (setpoint, step_clamped, limit_clamped). Limits clamp, never wrap: an elbow at
+    3.1 asked for +0.2 stops at pi, it does not jump to -pi.
+    """
+    cut = np.clip(increment, -max_step, max_step)
+    raw = setpoint + cut
+    clamped = np.clip(raw, limits[:, 0], limits[:, 1])
+    return clamped, bool(np.any(cut != increment)), bool(np.any(clamped != raw))
+
+
+class UR5eSim:
+    """The simulated UR5e. Seeded, deterministic, and single-threaded by design."""
+
+    def __init__(self, config: SimConfig | None = None) -> None:
+        self.config = config or SimConfig()
+        self.config.validate()
+        self.model = build_model(self.config)
+        self.data = mujoco.MjData(self.model)
+        self._rng = np.random.default_rng(self.config.seed)
+        # kv / kp per joint, read back from the compiled servos.
+        self._velocity_gain = -self.model.actuator_biasprm[:, 2] / self.model.actuator_gainprm[:, 0]
+        self.setpoint = np.zeros(NUM_JOINTS)
+        self.reset()
+
+    # -- state -------------------------------------------------------------------------
+    def reset(self, pose: np.ndarray | None = None, seed: int | None = None) -> StepReport:
+        """Put the arm at rest at ``pose`` (default: the configured initial pose)."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        q0 = np.asarray(self.config.initial_pose if pose is None else pose, dtype=np.float64)
+        q0 = validate_joint_vector(q0, "reset pose")
+        if np.any(q0 < self.config.limits[:, 0]) or np.any(q0 > self.config.limits[:, 1]):
+            raise ValueError(f"reset pose {q0.tolist()} is outside the joint limits")
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = q0
+        self.data.ctrl[:] = q0
+        mujoco.mj_forward(self.model, self.data)
+        self.setpoint = q0.copy()
+        return self._report(False, False, True, 0.0)
+
+    @property
+    def joint_positions(self) -> np.ndarray:
+        """True joint angles (6,) rad, without sensor noise."""
+        return self.data.qpos[:NUM_JOINTS].copy()
+
+    # -- stepping ----------------------------------------------------------------------
+    def step(self, increment: np.ndarray) -> StepReport:
+        """Apply one joint increment (6,) rad; raises ContractError on NaN/inf/wrong size."""
+        increment = validate_joint_vector(increment, "joint increment")
+        setpoint, step_clamped, limit_clamped = clamp_setpoint(
+            self.setpoint, increment, self.config.max_step, self.config.limits)
+        start = self.setpoint
+        self.setpoint = setpoint
+        if self.config.mode == "kinematic":
+            self.data.qpos[:] = setpoint
+            self.data.qvel[:] = 0.0
+            self.data.ctrl[:] = setpoint
+            return self._report(step_clamped, limit_clamped, True, 0.0)
+        settled, sim_time = self._track(start, setpoint)
+        return self._report(step_clamped, limit_clamped, settled, sim_time)
+
+    def _track(self, start: np.ndarray, goal: np.ndarray) -> tuple[bool, float]:
+        """Move the servo setpoint from ``start`` to ``goal`` along a cubic (zero velocity at
+        both ends) timed so no joint exceeds its velocity or acceleration limit, then hold
+        it until the joints settle or the control period runs out."""
+        cfg = self.config
+        m, d = self.model, self.data
+        chunk = cfg.substeps_per_check
+        chunk_dt = chunk * cfg.timestep
+        n_chunks = max(1, int(math.ceil(cfg.control_period / chunk_dt - 1e-9)))
+        delta = goal - start
+        duration = move_duration(delta, cfg.max_acceleration)
+        for k in range(1, n_chunks + 1):
+            t = k * chunk_dt
+            if t < duration:
+                s = t / duration
+                position = start + delta * (3.0 * s**2 - 2.0 * s**3)
+                velocity = delta * (6.0 * s - 6.0 * s**2) / duration
+                # Velocity feed-forward folded into the position setpoint:
+                # kp (q_ref + kv/kp v_ref - q) - kv qd == kp (q_ref - q) + kv (v_ref - qd).
+                d.ctrl[:] = position + self._velocity_gain * velocity
+            else:
+                d.ctrl[:] = goal
+            mujoco.mj_step(m, d, nstep=chunk)
+            if t >= duration and self._settled(goal):
+                return True, t
+        return False, n_chunks * chunk_dt
+
+    def _settled(self, goal: np.ndarray) -> bool:
+        d = self.data
+        return bool(np.max(np.abs(d.qpos - goal)) <= self.config.settle_position_tol
+                    and np.max(np.abs(d.qvel)) <= self.config.settle_velocity_tol)
+
+    def _report(self, step_clamped: bool, limit_clamped: bool, settled: bool,
+                sim_time: float) -> StepReport:
+        position = self.data.qpos[:NUM_JOINTS].copy()
+        if self.config.position_noise_std > 0:
+            position += self._rng.normal(0.0, self.config.position_noise_std, NUM_JOINTS)
+        return StepReport(
+            position=position,
+            velocity=self.data.qvel[:NUM_JOINTS].copy(),
+            effort=self.data.actuator_force[:NUM_JOINTS].copy(),
+            setpoint=self.setpoint.copy(),
+            step_clamped=step_clamped,
+            limit_clamped=limit_clamped,
+            settled=settled,
+            sim_time=sim_time,
+        )
+
+
+def move_duration(delta: np.ndarray, max_acceleration: float) -> float:
+    """Shortest time (s) for a cubic move of ``delta`` (6,) rad within the velocity and
+    acceleration limits: a cubic peaks at 1.5 delta / T in velocity and 6 delta / T^2 in
+    acceleration."""
+    span = np.abs(delta)
+    by_velocity = float(np.max(1.5 * span / MAX_JOINT_VELOCITY))
+    by_acceleration = float(np.sqrt(np.max(6.0 * span / max_acceleration)))
+    return max(by_velocity, by_acceleration)
+
+
+def build_model(config: SimConfig) -> mujoco.MjModel:
+    """Compile the URDF into a MuJoCo model with servos, gravity compensation, a table."""
+    path = Path(config.urdf_path) if config.urdf_path else ur5e_urdf_path()
+    spec = mujoco.MjSpec.from_file(str(path))
+    spec.option.timestep = config.timestep
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT  # reach task: no contacts
+    for body in spec.bodies:
+        body.gravcomp = 1.0  # the UR controller compensates gravity; servos only track
+    joints = {j.name: j for j in spec.joints}
+    if tuple(joints) != JOINT_NAMES:
+        raise ValueError(f"description joints {list(joints)} are not the UR joints")
+    for name in JOINT_NAMES:
+        joints[name].armature = config.armature
+    table = spec.worldbody.add_geom()
+    table.name = "table"
+    table.type = mujoco.mjtGeom.mjGEOM_PLANE
+    table.size = [1.5, 1.5, 0.01]
+    table.rgba = [0.55, 0.45, 0.35, 1.0]
+    # Actuators come after a first compile, so the damping uses the real joint inertia.
+    inertia = _joint_inertia(spec.compile(), config.initial_pose)
+    for i, name in enumerate(JOINT_NAMES):
+        kp = config.servo_kp[i]
+        kv = 2.0 * config.servo_damping_ratio * math.sqrt(kp * inertia[i])
+        act = spec.add_actuator()
+        act.name = name.removesuffix("_joint")
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.target = name
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.gainprm[0] = kp
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.biasprm[0:3] = [0.0, -kp, -kv]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-MAX_EFFORT[i], MAX_EFFORT[i]]
+        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.ctrlrange = config.limits[i].tolist()
+    return spec.compile()
+
+
+def _joint_inertia(model: mujoco.MjModel, pose: tuple[float, ...]) -> np.ndarray:
+    """Diagonal of the joint-space inertia matrix (6,) at ``pose``, armature included."""
+    data = mujoco.MjData(model)
+    data.qpos[:] = pose
+    mujoco.mj_forward(model, data)
+    full = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, full)  # MuJoCo 4 signature (m, d, dst)
+    return np.diag(full)[:NUM_JOINTS].copy()

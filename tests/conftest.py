@@ -1,0 +1,88 @@
+"""Shared test fixtures: isolated ROS graphs and started-node bookkeeping.
+
+Every ROS test gets its own ROS_DOMAIN_ID (so parallel or repeated runs never see each
+other) and localhost-only discovery; subprocesses inherit both through the environment.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+DATA_DIR = Path(__file__).parent / "data"
+_DOMAIN_BASE = 20 + (os.getpid() % 8) * 10  # 20..99: spreads concurrent pytest sessions
+_domains = itertools.count()
+
+
+def next_domain_id() -> int:
+    """A ROS domain id unused by earlier tests of this session (valid range 0..101)."""
+    return _DOMAIN_BASE + next(_domains) % 10
+
+
+@pytest.fixture
+def ros_domain(monkeypatch: pytest.MonkeyPatch) -> int:
+    """Give the test (and the processes it starts) a fresh, isolated ROS 2 domain."""
+    domain = next_domain_id()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.delenv("ROS_LOCALHOST_ONLY", raising=False)
+    return domain
+
+
+class NodeProcesses:
+    """Starts node subprocesses with this interpreter and always ends them."""
+
+    def __init__(self) -> None:
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, module: str, *args: str, env: dict[str, str] | None = None
+              ) -> subprocess.Popen:
+        """Run ``python -m module args`` (sys.executable: see GOTCHAS on the ROS wheels)."""
+        proc = subprocess.Popen(
+            [sys.executable, "-m", module, *args],
+            env={**os.environ, **(env or {})},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.procs.append(proc)
+        return proc
+
+    def stop(self, proc: subprocess.Popen, grace_s: float = 5.0) -> tuple[str, str]:
+        """SIGINT, then terminate, then kill; returns (stdout, stderr)."""
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                return proc.communicate(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                proc.terminate()
+                try:
+                    return proc.communicate(timeout=grace_s)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+        return proc.communicate(timeout=grace_s)
+
+    def stop_all(self) -> None:
+        for proc in self.procs:
+            if proc.poll() is None:
+                try:
+                    self.stop(proc, grace_s=3.0)
+                except Exception:  # noqa: BLE001 - cleanup must never mask the test result
+                    proc.kill()
+
+
+@pytest.fixture
+def node_processes() -> Iterator[NodeProcesses]:
+    """Start nodes with ``node_processes.start(module, *args)``; all are ended afterwards."""
+    procs = NodeProcesses()
+    try:
+        yield procs
+    finally:
+        procs.stop_all()
