@@ -82,7 +82,8 @@ def pose_from_msg(msg: PoseStamped, expected_frame: str = BASE_FRAME,
 
     Refuses another frame than ``expected_frame`` (this stack does no TF lookups), any
     non-finite value, and a quaternion whose norm is off 1 by more than
-    QUAT_NORM_TOLERANCE; a nearly unit quaternion is renormalised.
+    QUAT_NORM_TOLERANCE; a nearly unit quaternion is renormalised (one within 1e-12
+    of unit is returned untouched, so FK poses cross the graph bit-identically).
     """
     if msg.header.frame_id != expected_frame:
         raise ContractError(
@@ -98,4 +99,6 @@ def pose_from_msg(msg: PoseStamped, expected_frame: str = BASE_FRAME,
     norm = float(np.linalg.norm(quat))
     if not math.isclose(norm, 1.0, abs_tol=QUAT_NORM_TOLERANCE):
         raise ContractError(f"{what}: orientation quaternion has norm {norm:.6f}, not 1")
-    return position, quat / norm
+    if abs(norm - 1.0) > 1e-12:  # leave an exactly-unit quaternion bit-identical
+        quat = quat / norm
+    return position, quat

@@ -26,6 +26,7 @@ from pccl_msgs_py.contract import ContractError
 from pccl_msgs_py.conversions import (
     increment_from_msg,
     joint_state_msg,
+    ns_to_stamp,
     pose_msg,
     stamp_to_ns,
 )
@@ -50,7 +51,8 @@ class SimArmNode(Node):
             raise InvalidParameterError(f"parameter 'idle_publish_hz' must be >= 0, got {idle_hz}")
         self.sim = UR5eSim(self.config)
         self.kinematics = UR5eKinematics()
-        self._last_stamp_ns = -1
+        self._last_stamp_ns = -1  # newest accepted command
+        self._last_published_ns = -1  # newest stamp on joint_states / pccl/ee_pose
         self._last_command_time = 0.0
         self._report = self.sim.reset()
 
@@ -91,17 +93,25 @@ class SimArmNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         self._report = self.sim.reset()
-        self._publish_state(self.get_clock().now().to_msg())
+        self._publish_state(self._own_stamp())
         response.success = True
         response.message = f"at initial pose {list(self.config.initial_pose)}"
         return response
 
     def _on_idle_timer(self) -> None:
         if time.monotonic() - self._last_command_time >= IDLE_AFTER_S:
-            self._publish_state(self.get_clock().now().to_msg())
+            self._publish_state(self._own_stamp())
 
     # -- answers -----------------------------------------------------------------------
+    def _own_stamp(self):
+        """A stamp for a state the node publishes unasked (reset, idle): above every stamp
+        it published before, whatever the agent's clock, so "newer than the last one I saw"
+        tells a client the state is fresh."""
+        stamp_ns = max(self.get_clock().now().nanoseconds, self._last_published_ns + 1)
+        return ns_to_stamp(stamp_ns)
+
     def _publish_state(self, stamp) -> None:
+        self._last_published_ns = max(self._last_published_ns, stamp_to_ns(stamp))
         report: StepReport = self._report
         pose = self.kinematics.fk(report.position)
         self._joint_pub.publish(joint_state_msg(report.position, stamp, report.velocity,
