@@ -21,7 +21,13 @@ setup(
     zip_safe=False,
     maintainer="PCCL reach stack maintainers",
     maintainer_email="maintainers@pccl-reach.dev",
-    description="The learning side of PCCL: reach task, DDPG with UVFA, trainer, train/evaluate entry points.",
+    description=(
+        "The learning side of PCCL: reach task, DDPG with UVFA, trainer, "
+        "train/evaluate entry points."
+    ),
     license="BSD-3-Clause",
-    entry_points={"console_scripts": ["train = pccl_agent.train:main", "evaluate = pccl_agent.evaluate:main"]},
+    entry_points={"console_scripts": [
+        "train = pccl_agent.train:main",
+        "evaluate = pccl_agent.evaluate:main",
+    ]},
 )

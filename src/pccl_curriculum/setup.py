@@ -21,7 +21,11 @@ setup(
     zip_safe=False,
     maintainer="PCCL reach stack maintainers",
     maintainer_email="maintainers@pccl-reach.dev",
-    description="Precision curricula for PCCL: decay schedules and the node that latches epsilon.",
+    description=(
+        "Precision curricula for PCCL: decay schedules and the node that latches epsilon."
+    ),
     license="BSD-3-Clause",
-    entry_points={"console_scripts": ["curriculum_node = pccl_curriculum.curriculum_node:main"]},
+    entry_points={"console_scripts": [
+        "curriculum_node = pccl_curriculum.curriculum_node:main",
+    ]},
 )

@@ -21,7 +21,9 @@ setup(
     zip_safe=False,
     maintainer="PCCL reach stack maintainers",
     maintainer_email="maintainers@pccl-reach.dev",
-    description="The PCCL topic contract: names, QoS profiles, joint facts, message and numpy conversion.",
+    description=(
+        "The PCCL topic contract: names, QoS profiles, joint facts, message and numpy conversion."
+    ),
     license="BSD-3-Clause",
     entry_points={"console_scripts": []},
 )

@@ -21,7 +21,12 @@ setup(
     zip_safe=False,
     maintainer="PCCL reach stack maintainers",
     maintainer_email="maintainers@pccl-reach.dev",
-    description="The arm side of PCCL: UR5e description, Pinocchio FK, goal sampler, MuJoCo simulator and the arm nodes.",
+    description=(
+        "The arm side of PCCL: UR5e description, Pinocchio FK, goal sampler, "
+        "MuJoCo simulator and the arm nodes."
+    ),
     license="BSD-3-Clause",
-    entry_points={"console_scripts": ["sim_node = pccl_sim_bridge.sim_node:main"]},
+    entry_points={"console_scripts": [
+        "sim_node = pccl_sim_bridge.sim_node:main",
+    ]},
 )

@@ -1,0 +1,210 @@
+"""The resolved configuration of a training run: one dataclass per component, one file.
+
+Precedence: dataclass defaults (the paper's Table I and reach task) < a YAML file
+(``--config``, sections named as the fields of ``ExperimentConfig``) < command-line flags.
+The resolved config is written to the run folder and is all ``--resume`` needs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from pccl_agent.ddpg import DDPGConfig
+from pccl_agent.task import TaskConfig
+from pccl_curriculum.schedules import ScheduleConfig
+from pccl_sim_bridge.goal_sampler import GoalSamplerConfig
+
+TRANSPORTS = ("ros", "inproc")
+ARM_MODES = ("kinematic", "dynamic")
+
+PAPER_CURRICULUM = {
+    "dense": {"e0": 0.15, "decay_epochs": 1000},
+    "sparse": {"e0": 0.25, "decay_epochs": 2500},
+}
+"""The paper's start precision and decay length per reward (alpha = 0.8 for both)."""
+
+DEFAULT_FINAL_PRECISION = 0.05
+"""e_m, which the paper does not state: 5 cm / 0.05 rad (2.9 deg), FetchReach's threshold.
+Results are always reported on the ladder 0.01/0.02/0.05/0.10 besides e_m."""
+
+CURRICULUM_ALIASES = {"pccl": "power", "none": "constant"}
+"""``--curriculum pccl`` is the paper's power decay; ``none`` is its fixed-e_m baseline."""
+
+
+@dataclass
+class TrainConfig:
+    """The training protocol (Table I) and where and how the run happens."""
+
+    epochs: int = 3000
+    """Training epochs (Table I: 3K)."""
+    episodes_per_epoch: int = 10
+    """Episodes collected per epoch (Table I: 10)."""
+    eval_every: int = 100
+    """Evaluate the greedy policy every this many epochs (and after the last one)."""
+    eval_goals: int = 100
+    """Goals per evaluation; the same goals every time, at the final precision e_m."""
+    seed: int = 0
+    """Master seed: goals, exploration, replay sampling, network init, simulator."""
+    transport: str = "ros"
+    """'ros': sim, curriculum and agent as separate nodes over DDS; 'inproc': one process."""
+    arm_mode: str = "kinematic"
+    """Simulator mode: 'kinematic' (ideal tracking, fast) or 'dynamic' (servos, gravity)."""
+    buffer_size: int = 5_000_000
+    """Replay capacity in transitions (Table I: 5e6); memory is committed as it fills."""
+    checkpoint_every: int = 10
+    """Write an atomic checkpoint every this many epochs (and at the end)."""
+    persist_replay: bool = False
+    """Also save the replay buffer with each checkpoint, so a resume keeps its experience."""
+    run_dir: str = ""
+    """Run folder; empty = runs/<date>-<reward>-<curriculum>-s<seed>."""
+    arm_timeout_s: float = 10.0
+    """How long the agent waits for the arm to answer a step or a reset."""
+    curriculum_timeout_s: float = 10.0
+    """How long the agent waits for the curriculum's epsilon of a new epoch."""
+    discovery_timeout_s: float = 30.0
+    """How long the agent waits at start for the arm and curriculum nodes to appear."""
+    spawn_nodes: bool = True
+    """ros transport: start sim_node and curriculum_node as child processes; False = attach
+    to nodes already running (e.g. a real-arm driver node)."""
+    namespace: str = ""
+    """ROS namespace of the graph (one per arm)."""
+    progress: bool = True
+    """Show a progress bar (epoch, epsilon, success, ETA)."""
+    tensorboard: bool = True
+    """Write TensorBoard events into the run folder."""
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first invalid field."""
+        for name in ("epochs", "episodes_per_epoch", "eval_every", "eval_goals",
+                     "buffer_size", "checkpoint_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ValueError(f"seed must be >= 0, got {self.seed}")
+        if self.transport not in TRANSPORTS:
+            raise ValueError(f"transport must be one of {TRANSPORTS}, got '{self.transport}'")
+        if self.arm_mode not in ARM_MODES:
+            raise ValueError(f"arm_mode must be one of {ARM_MODES}, got '{self.arm_mode}'")
+        for name in ("arm_timeout_s", "curriculum_timeout_s", "discovery_timeout_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be > 0, got {value}")
+
+
+@dataclass
+class ExperimentConfig:
+    """Everything a run needs; each section validates itself."""
+
+    train: TrainConfig = field(default_factory=TrainConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    ddpg: DDPGConfig = field(default_factory=DDPGConfig)
+    curriculum: ScheduleConfig = field(
+        default_factory=lambda: ScheduleConfig(em=DEFAULT_FINAL_PRECISION))
+    goals: GoalSamplerConfig = field(default_factory=GoalSamplerConfig)
+
+    def validate(self) -> ExperimentConfig:
+        """Validate every section; errors are prefixed with the section name."""
+        for section in dataclasses.fields(self):
+            try:
+                getattr(self, section.name).validate()
+            except ValueError as exc:
+                raise ConfigError(f"{section.name}: {exc}") from exc
+        if self.goals.wrist_coupling != self.task.wrist_coupling:
+            raise ConfigError("goals.wrist_coupling and task.wrist_coupling must agree: a "
+                              "coupled policy cannot reach uncoupled goals")
+        return self
+
+    @property
+    def final_precision(self) -> float:
+        """e_m: the precision evaluations use."""
+        return self.curriculum.em
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (tuples as lists) for YAML."""
+        return _plain(dataclasses.asdict(self))
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot run; the message names the field."""
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _coerce(section: str, name: str, value: Any, hint: Any) -> Any:
+    where = f"{section}.{name}"
+    origin = typing.get_origin(hint)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where} must be a list, got {value!r}")
+        item = typing.get_args(hint)[0]
+        return tuple(_coerce(section, name, v, item) for v in value)
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false, got {value!r}")
+        return value
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(f"{where} must be an integer, got {value!r}")
+        return value
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where} must be a number, got {value!r}")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string, got {value!r}")
+        return value
+    return value
+
+
+def apply_overrides(config: ExperimentConfig, overrides: dict[str, Any]) -> ExperimentConfig:
+    """Set ``{section: {field: value}}`` on ``config``; unknown names are errors."""
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"a config file must be a mapping of sections, got {type(overrides)}")
+    sections = {f.name: f for f in dataclasses.fields(config)}
+    for section, values in overrides.items():
+        if section not in sections:
+            raise ConfigError(f"unknown config section '{section}'; known: {sorted(sections)}")
+        if not isinstance(values, dict):
+            raise ConfigError(f"config section '{section}' must be a mapping")
+        target = getattr(config, section)
+        hints = typing.get_type_hints(type(target))
+        known = {f.name for f in dataclasses.fields(target)}
+        for name, value in values.items():
+            if name not in known:
+                raise ConfigError(f"unknown field '{section}.{name}'; known: {sorted(known)}")
+            setattr(target, name, _coerce(section, name, value, hints[name]))
+    return config
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML config file; malformed YAML is a ConfigError naming the file."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read config file {path}: {exc}") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
+    return data or {}
+
+
+def paper_defaults_for(reward: str) -> dict[str, Any]:
+    """The paper's curriculum section for ``reward`` (dense or sparse)."""
+    return dict(PAPER_CURRICULUM[reward]) if reward in PAPER_CURRICULUM else {}

@@ -1,0 +1,215 @@
+"""``evaluate``: the greedy policy of a training run on fresh goals, at a ladder of precisions.
+
+Runs the trained actor without exploration on the in-process simulator, N goals per
+precision (the same N goals for every precision), and reports for each epsilon the success
+rate, the mean and median final position error (m) and orientation error (rad), and the
+mean number of steps of the successful episodes. Epsilon is both the UVFA input and the
+success threshold, as in training; an episode ends at its first success.
+
+Goals come from the run's goal sampler config with the seed stream the trainer evaluates
+on (seed + 1000003): with --seed equal to the run's seed, --episodes equal to its
+eval_goals, --epsilon its e_m and the run's arm mode, the success rate is the run's last
+eval_success.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from pccl_agent.checkpoint import CheckpointError
+from pccl_agent.config import ARM_MODES
+
+EXIT_OK, EXIT_USAGE = 0, 2
+DEFAULT_LADDER = (0.01, 0.02, 0.05, 0.10)
+
+
+@dataclass
+class RungResult:
+    """The policy at one precision over all goals."""
+
+    epsilon: float
+    episodes: int
+    successes: int
+    success_rate: float
+    mean_pos_err: float
+    median_pos_err: float
+    mean_orient_err: float
+    median_orient_err: float
+    mean_steps_to_success: float | None
+    """Mean episode length of the successful episodes; None when none succeeded."""
+
+
+def parse_epsilons(text: str) -> list[float]:
+    """'0.01,0.02' -> [0.01, 0.02]; '' or 'none' -> []. ValueError names a bad entry."""
+    if text.strip().lower() in ("", "none"):
+        return []
+    values = []
+    for item in text.split(","):
+        try:
+            value = float(item)
+        except ValueError:
+            raise ValueError(f"ladder entry '{item.strip()}' is not a number") from None
+        values.append(check_epsilon(value))
+    return values
+
+
+def check_epsilon(value: float) -> float:
+    """``value`` if it is a usable precision (finite, > 0), else ValueError."""
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"epsilon must be a finite number > 0, got {value}")
+    return float(value)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="evaluate",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Example: evaluate --checkpoint runs/my-run --episodes 100 --json eval.json\n"
+               "Exit codes: 0 done, 2 bad arguments or an unusable checkpoint/config.",
+    )
+    p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
+                   help="a run folder (its checkpoint.pt and config.yaml) or a checkpoint "
+                        "file with config.yaml beside it")
+    p.add_argument("--episodes", type=int, default=100,
+                   help="goals (= episodes) per precision (default 100)")
+    p.add_argument("--epsilon", type=float, default=None,
+                   help="the headline precision (default: the run's final precision e_m)")
+    p.add_argument("--ladder", default=",".join(f"{e:g}" for e in DEFAULT_LADDER),
+                   metavar="E1,E2,...",
+                   help="more precisions to report, comma-separated; '' or none for only "
+                        "--epsilon (default %(default)s)")
+    p.add_argument("--arm-mode", choices=ARM_MODES, default=None,
+                   help="simulator mode (default: the run's train.arm_mode)")
+    p.add_argument("--position-noise-std", type=float, default=0.0, metavar="RAD",
+                   help="Gaussian noise on the reported joint angles (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="goal seed (default 0); the run's seed gives the trainer's eval goals")
+    p.add_argument("--json", metavar="OUT.json", help="also write the results as JSON")
+    return p
+
+
+def evaluate_policy(policy: Any, goals: list, arm: Any, epsilons: list[float]
+                    ) -> list[RungResult]:
+    """Greedy episodes of ``policy`` (a TrainedPolicy) on ``goals`` at each epsilon."""
+    from pccl_agent.rollout import run_episode
+
+    rungs = []
+    for eps in epsilons:
+        results = [run_episode(policy.task, policy.agent, arm, goal, eps, explore=False,
+                               rng=None, collect=False) for goal in goals]
+        pos = [r.final_pos_err for r in results]
+        orient = [r.final_orient_err for r in results]
+        steps = [r.steps for r in results if r.success]
+        rungs.append(RungResult(
+            epsilon=eps, episodes=len(results), successes=len(steps),
+            success_rate=len(steps) / len(results),
+            mean_pos_err=statistics.fmean(pos), median_pos_err=statistics.median(pos),
+            mean_orient_err=statistics.fmean(orient),
+            median_orient_err=statistics.median(orient),
+            mean_steps_to_success=statistics.fmean(steps) if steps else None))
+    return rungs
+
+
+def format_table(rungs: list[RungResult], headline: float) -> str:
+    """A fixed-width table, one row per precision; the headline row is marked '*'."""
+    header = (f" {'epsilon':>8}  {'success':>8}  {'pos err m (mean / median)':>25}  "
+              f"{'orient err rad (mean / median)':>30}  {'steps':>6}")
+    lines = [header, "-" * len(header)]
+    for r in rungs:
+        mark = "*" if math.isclose(r.epsilon, headline) else " "
+        steps = "-" if r.mean_steps_to_success is None else f"{r.mean_steps_to_success:.1f}"
+        pos = f"{r.mean_pos_err:.4f} / {r.median_pos_err:.4f}"
+        orient = f"{r.mean_orient_err:.4f} / {r.median_orient_err:.4f}"
+        lines.append(f"{mark}{r.epsilon:>8.4f}  {100 * r.success_rate:>7.1f}%  {pos:>25}  "
+                     f"{orient:>30}  {steps:>6}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+
+    def fail(message: str) -> int:
+        print(f"evaluate: {message}", file=sys.stderr)
+        return EXIT_USAGE
+
+    try:
+        ladder = parse_epsilons(args.ladder)
+        if args.epsilon is not None:
+            check_epsilon(args.epsilon)
+    except ValueError as exc:
+        return fail(str(exc))
+    if args.seed < 0:
+        return fail(f"--seed must be >= 0, got {args.seed}")
+    if args.episodes < 1:
+        return fail(f"--episodes must be >= 1, got {args.episodes}")
+    if not (math.isfinite(args.position_noise_std) and args.position_noise_std >= 0):
+        return fail(f"--position-noise-std must be >= 0, got {args.position_noise_std}")
+
+    # Heavy imports (torch, pinocchio, mujoco) only after the arguments are known good.
+    from pccl_agent.policy import load_policy
+    from pccl_agent.trainer import EVAL_SEED_OFFSET, seeds_for
+    from pccl_sim_bridge.goal_sampler import GoalSampler
+    from pccl_sim_bridge.inproc_arm import InProcessArm
+    from pccl_sim_bridge.kinematics import UR5eKinematics
+    from pccl_sim_bridge.simulator import SimConfig
+
+    try:
+        policy = load_policy(args.checkpoint)
+    except CheckpointError as exc:
+        return fail(f"cannot load the policy: {exc}")
+    config = policy.config
+    headline = config.final_precision if args.epsilon is None else float(args.epsilon)
+    epsilons = sorted({headline, *(e for e in ladder if not math.isclose(e, headline))})
+    arm_mode = args.arm_mode or config.train.arm_mode
+
+    kinematics = UR5eKinematics()
+    sampler = GoalSampler(config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
+    goals = [sampler.sample() for _ in range(args.episodes)]
+    arm = InProcessArm(SimConfig(mode=arm_mode, position_noise_std=args.position_noise_std,
+                                 seed=seeds_for(args.seed)["sim"]), kinematics)
+    t0 = time.perf_counter()
+    try:
+        rungs = evaluate_policy(policy, goals, arm, epsilons)
+    finally:
+        arm.close()
+    wall_s = time.perf_counter() - t0
+
+    print(f"checkpoint {policy.checkpoint_path} (epoch {policy.epoch}, e_m "
+          f"{config.final_precision:g}, reward {config.task.reward}, encoding "
+          f"{config.task.encoding})")
+    print(f"{args.episodes} goals (seed {args.seed}), arm {arm_mode}, joint noise "
+          f"{args.position_noise_std:g} rad, greedy policy; * = --epsilon (default e_m)")
+    print(format_table(rungs, headline))
+    if args.json:
+        report = {
+            "checkpoint": str(policy.checkpoint_path),
+            "epoch": policy.epoch,
+            "episodes": args.episodes,
+            "seed": args.seed,
+            "arm_mode": arm_mode,
+            "position_noise_std": args.position_noise_std,
+            "final_precision": config.final_precision,
+            "epsilon": headline,
+            "reward": config.task.reward,
+            "encoding": config.task.encoding,
+            "wall_s": round(wall_s, 3),
+            "results": [asdict(r) for r in rungs],
+        }
+        out = Path(args.json)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(report, indent=2) + "\n")
+        print(f"wrote {out}")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,97 @@
+"""Starts the training graph's other nodes as child processes and always ends them.
+
+``ros2 run pccl_agent train`` and ``python -m pccl_agent.train`` both use this (a venv has
+no ``launch``); on a ROS install ``train.launch.py`` starts the same nodes instead.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from pccl_agent.config import ExperimentConfig
+
+logger = logging.getLogger(__name__)
+
+
+def _param(name: str, value: object) -> list[str]:
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif isinstance(value, (list, tuple)):
+        text = "[" + ",".join(repr(float(v)) for v in value) + "]"
+    else:
+        text = str(value)
+    return ["-p", f"{name}:={text}"]
+
+
+def sim_node_args(config: ExperimentConfig, sim_seed: int) -> list[str]:
+    """ROS arguments that make sim_node simulate what the inproc transport would."""
+    args = ["--ros-args"]
+    args += _param("mode", config.train.arm_mode)
+    args += _param("seed", sim_seed)
+    args += _param("idle_publish_hz", 0.0)
+    if config.train.namespace:
+        args += ["-r", f"__ns:={config.train.namespace}"]
+    return args
+
+
+def curriculum_node_args(config: ExperimentConfig) -> list[str]:
+    """ROS arguments carrying the run's schedule to curriculum_node."""
+    args = ["--ros-args"]
+    c = config.curriculum
+    for name in ("kind", "e0", "em", "decay_epochs", "alpha", "steps"):
+        args += _param(name, getattr(c, name))
+    if config.train.namespace:
+        args += ["-r", f"__ns:={config.train.namespace}"]
+    return args
+
+
+class NodeGraph:
+    """The sim and curriculum nodes of one run, with their logs in the run folder."""
+
+    def __init__(self, config: ExperimentConfig, run_dir: Path, sim_seed: int) -> None:
+        self.procs: list[tuple[str, subprocess.Popen]] = []
+        self.run_dir = run_dir
+        self._specs = [
+            ("sim_node", "pccl_sim_bridge.sim_node", sim_node_args(config, sim_seed)),
+            ("curriculum_node", "pccl_curriculum.curriculum_node",
+             curriculum_node_args(config)),
+        ]
+
+    def start(self) -> None:
+        for name, module, args in self._specs:
+            log = (self.run_dir / f"{name}.log").open("a")
+            # sys.executable: the ROS wheels' bootstrap only sets up this interpreter.
+            proc = subprocess.Popen([sys.executable, "-m", module, *args], stdout=log,
+                                    stderr=subprocess.STDOUT, env=os.environ.copy())
+            self.procs.append((name, proc))
+            logger.info("started %s (pid %d), log %s", name, proc.pid, log.name)
+
+    def check_alive(self) -> None:
+        """Raise naming any node that exited, with the tail of its log."""
+        for name, proc in self.procs:
+            code = proc.poll()
+            if code is not None:
+                tail = (self.run_dir / f"{name}.log").read_text()[-2000:]
+                raise RuntimeError(f"{name} exited with code {code}:\n{tail}")
+
+    def stop(self, grace_s: float = 5.0) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL (rclpy can swallow signals: GOTCHAS)."""
+        for _, proc in self.procs:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for sig in (signal.SIGTERM, signal.SIGKILL):
+            for _, proc in self.procs:
+                try:
+                    proc.wait(timeout=grace_s)
+                except subprocess.TimeoutExpired:
+                    proc.send_signal(sig)
+        for _, proc in self.procs:
+            try:
+                proc.wait(timeout=grace_s)
+            except subprocess.TimeoutExpired:
+                logger.error("pid %d survived SIGKILL", proc.pid)

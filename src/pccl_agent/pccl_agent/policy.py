@@ -1,0 +1,124 @@
+"""A trained policy loaded from a run folder: the run's config, its task and its actor.
+
+Shared by ``evaluate`` and (later) a ``serve`` node; ROS-free and MuJoCo-free. The
+checkpoint is read with ``torch.load(weights_only=True)`` (``checkpoint.load_checkpoint``),
+so a crafted file is refused before any of its code can run, and the network is checked
+against the task the run's ``config.yaml`` describes, so a policy is never fed inputs of
+another encoding.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pccl_agent.checkpoint import CheckpointError, load_checkpoint
+from pccl_agent.config import ConfigError, ExperimentConfig, apply_overrides, load_yaml
+from pccl_agent.ddpg import DDPG
+from pccl_agent.task import ReachTask
+from pccl_msgs_py.arm import ArmState
+
+CHECKPOINT_NAME = "checkpoint.pt"
+CONFIG_NAME = "config.yaml"
+
+
+class PolicyError(CheckpointError):
+    """A checkpoint that loads but cannot be used as this run's policy: no or bad
+    config.yaml beside it, no agent state in it, or a network that does not fit the task."""
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """``RUN_DIR`` -> ``RUN_DIR/checkpoint.pt``; a file path is returned as it is."""
+    path = Path(path)
+    return path / CHECKPOINT_NAME if path.is_dir() else path
+
+
+@dataclass
+class TrainedPolicy:
+    """The greedy policy of a run, ready to act."""
+
+    config: ExperimentConfig
+    """The run's resolved config (its config.yaml over the defaults), validated."""
+    task: ReachTask
+    """The reach task of ``config.task``: encodings, rewards, increments."""
+    agent: DDPG
+    """The DDPG agent with the checkpoint's weights; its numpy policy is synced."""
+    checkpoint_path: Path
+    """The checkpoint file the weights came from."""
+    epoch: int
+    """Epochs trained when the checkpoint was written."""
+
+    @property
+    def final_precision(self) -> float:
+        """The run's e_m."""
+        return self.config.final_precision
+
+    def act(self, state_vec: np.ndarray, goal_vec: np.ndarray,
+            epsilon: float | np.ndarray) -> np.ndarray:
+        """Greedy action(s) in [-1, 1] (..., 6) for state and goal vectors in the task's
+        encoding (..., state_dim) and (..., goal_dim) at precision ``epsilon``."""
+        return self.agent.act(self.task.observation(state_vec, goal_vec, epsilon),
+                              explore=False)
+
+    def act_on(self, state: ArmState, desired7: np.ndarray, epsilon: float) -> np.ndarray:
+        """Greedy action (6,) for an arm state and a goal pose (7,) = position + quat xyzw."""
+        return self.act(self.task.state_vector(state), self.task.encode_pose(desired7), epsilon)
+
+    def increment(self, state: ArmState, desired7: np.ndarray, epsilon: float) -> np.ndarray:
+        """Joint increment (6,) rad the policy commands from ``state`` towards ``desired7``."""
+        return self.task.action_to_increment(self.act_on(state, desired7, epsilon),
+                                             state.joint_positions)
+
+
+def load_run_config(config_path: Path) -> ExperimentConfig:
+    """The run config in ``config_path`` over the defaults, validated; PolicyError if not."""
+    if not config_path.is_file():
+        raise PolicyError(f"no {CONFIG_NAME} at {config_path}: the policy's task (encoding, "
+                          "reward, goals) is unknown without the run's config")
+    try:
+        return apply_overrides(ExperimentConfig(), load_yaml(config_path)).validate()
+    except ConfigError as exc:
+        raise PolicyError(f"{config_path} is not a usable run config: {exc}") from exc
+
+
+def _check_agent_state(agent_state: Any, task: ReachTask, where: Path) -> None:
+    if not isinstance(agent_state, dict):
+        raise PolicyError(f"{where} holds no agent state (not a training checkpoint)")
+    try:
+        dims = (int(agent_state["obs_dim"]), int(agent_state["act_dim"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise PolicyError(f"{where}: agent state has no valid obs_dim/act_dim") from exc
+    if dims != (task.obs_dim, task.act_dim):
+        raise PolicyError(
+            f"{where}: the network takes obs_dim {dims[0]} / act_dim {dims[1]}, but the "
+            f"config's task (encoding '{task.config.encoding}') needs obs_dim {task.obs_dim} "
+            f"/ act_dim {task.act_dim}: this checkpoint belongs to another task config")
+
+
+def load_policy(path: str | Path, config_path: str | Path | None = None) -> TrainedPolicy:
+    """Load the policy of a run folder or checkpoint file.
+
+    ``config_path`` defaults to ``config.yaml`` beside the checkpoint. Raises
+    CheckpointError (missing, truncated, corrupt, unsafe or foreign file) or its subclass
+    PolicyError (no usable config, no agent state, network and task disagree).
+    """
+    ckpt = resolve_checkpoint(path)
+    cfg_path = Path(config_path) if config_path is not None else ckpt.parent / CONFIG_NAME
+    state = load_checkpoint(ckpt)  # the weights_only load comes first: nothing runs before
+    config = load_run_config(cfg_path)
+    task = ReachTask(config.task)
+    agent_state = state.get("agent")
+    _check_agent_state(agent_state, task, ckpt)
+    try:
+        agent = DDPG(task.obs_dim, task.act_dim, config.ddpg)
+        agent.load_state_dict(agent_state)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise PolicyError(f"{ckpt}: the agent state does not fit the run's config "
+                          f"({type(exc).__name__}: {exc})") from exc
+    agent.sync_policy()
+    epoch = state.get("epoch", 0)
+    return TrainedPolicy(config, task, agent, ckpt,
+                         int(epoch) if isinstance(epoch, int) else 0)

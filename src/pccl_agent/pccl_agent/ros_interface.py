@@ -1,0 +1,218 @@
+"""The agent's side of the ROS graph: ``Arm`` and ``EpsilonSource`` over the contract.
+
+One node ("pccl_agent"), one EventsExecutor, one thread (GOTCHAS: the EventsExecutor
+deadlocks when spun from a background thread while another thread publishes). Every wait
+is bounded and a timeout names the silent topic or service.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, Int64
+from std_srvs.srv import Trigger
+
+from pccl_msgs_py import contract
+from pccl_msgs_py.arm import ArmState, ArmTimeoutError
+from pccl_msgs_py.contract import ContractError
+from pccl_msgs_py.conversions import (
+    increment_msg,
+    joint_positions_from_msg,
+    ns_to_stamp,
+    pose_from_msg,
+    stamp_to_ns,
+)
+from pccl_msgs_py.qos import LATCHED_QOS, LOCKSTEP_QOS, STATUS_QOS
+from pccl_msgs_py.spinning import make_executor, spin_until
+
+DISCOVERY_TIMEOUT_S = 30.0
+"""How long to wait for the arm and the curriculum to appear on the graph."""
+
+
+class AgentRosInterface:
+    """Owns the agent node; exposes ``arm`` (an Arm) and ``epsilon_source``."""
+
+    def __init__(self, namespace: str = "", arm_timeout_s: float = 10.0,
+                 curriculum_timeout_s: float = 10.0, need_curriculum: bool = True) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("pccl_agent", namespace=namespace, context=self.context)
+        self.executor = make_executor(self.node, context=self.context)
+        self.arm = RosArm(self, arm_timeout_s)
+        self.epsilon_source = RosEpsilonSource(self, curriculum_timeout_s) if need_curriculum \
+            else None
+
+    def wait_for_graph(self, timeout_s: float = DISCOVERY_TIMEOUT_S) -> None:
+        """Block until the arm (and curriculum) are matched; raise naming what is missing."""
+        self.arm.wait_for_arm(timeout_s)
+        if self.epsilon_source is not None:
+            self.epsilon_source.wait_for_curriculum(timeout_s)
+
+    def spin_until(self, done, timeout_s: float) -> bool:
+        return spin_until(self.executor, done, timeout_s)
+
+    def close(self) -> None:
+        try:
+            self.executor.shutdown()
+        finally:
+            self.node.destroy_node()
+            rclpy.try_shutdown(context=self.context)
+
+
+class RosArm:
+    """``Arm`` over ``pccl/joint_increment`` -> ``joint_states`` + ``pccl/ee_pose``."""
+
+    def __init__(self, ros: AgentRosInterface, timeout_s: float) -> None:
+        self.ros = ros
+        self.timeout_s = timeout_s
+        node = ros.node
+        self._cmd_pub = node.create_publisher(JointState, contract.JOINT_INCREMENT_TOPIC,
+                                              LOCKSTEP_QOS)
+        node.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints,
+                                 LOCKSTEP_QOS)
+        node.create_subscription(PoseStamped, contract.EE_POSE_TOPIC, self._on_pose,
+                                 LOCKSTEP_QOS)
+        node.create_subscription(DiagnosticStatus, contract.ARM_STATUS_TOPIC, self._on_status,
+                                 STATUS_QOS)
+        self._reset_client = node.create_client(Trigger, contract.RESET_SERVICE)
+        self._joints: dict[int, np.ndarray] = {}
+        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._refused: dict[int, str] = {}
+        self._last_stamp_ns = 0
+        self._latest_stamp_ns = -1
+
+    # -- callbacks (keep only what a pending request can still use) -------------------
+    def _on_joints(self, msg: JointState) -> None:
+        stamp = stamp_to_ns(msg.header.stamp)
+        try:
+            self._joints[stamp] = joint_positions_from_msg(msg)
+        except ContractError as exc:
+            self.ros.node.get_logger().warning(f"ignoring malformed joint_states: {exc}")
+        self._latest_stamp_ns = max(self._latest_stamp_ns, stamp)
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        try:
+            self._poses[stamp_to_ns(msg.header.stamp)] = pose_from_msg(msg, what="pccl/ee_pose")
+        except ContractError as exc:
+            self.ros.node.get_logger().warning(f"ignoring malformed pccl/ee_pose: {exc}")
+
+    def _on_status(self, msg: DiagnosticStatus) -> None:
+        values = {kv.key: kv.value for kv in msg.values}
+        if values.get("moved") == "false" and "stamp_ns" in values:
+            self._refused[int(values["stamp_ns"])] = msg.message
+
+    # -- discovery -------------------------------------------------------------------
+    def wait_for_arm(self, timeout_s: float) -> None:
+        node = self.ros.node
+        ok = self.ros.spin_until(
+            lambda: self._cmd_pub.get_subscription_count() > 0
+            and node.count_publishers(contract.JOINT_STATES_TOPIC) > 0
+            and node.count_publishers(contract.EE_POSE_TOPIC) > 0
+            and self._reset_client.service_is_ready(), timeout_s)
+        if not ok:
+            missing = [name for name, present in (
+                (f"subscriber of {contract.JOINT_INCREMENT_TOPIC}",
+                 self._cmd_pub.get_subscription_count() > 0),
+                (f"publisher of {contract.JOINT_STATES_TOPIC}",
+                 node.count_publishers(contract.JOINT_STATES_TOPIC) > 0),
+                (f"publisher of {contract.EE_POSE_TOPIC}",
+                 node.count_publishers(contract.EE_POSE_TOPIC) > 0),
+                (f"service {contract.RESET_SERVICE}", self._reset_client.service_is_ready()),
+            ) if not present]
+            raise ArmTimeoutError(f"no arm node after {timeout_s:.0f} s: missing {missing} "
+                                  f"(namespace '{node.get_namespace()}')")
+
+    # -- the Arm interface -------------------------------------------------------------
+    def reset(self) -> ArmState:
+        """Call ``pccl/reset``; the answer is the first state the arm publishes after it.
+
+        The arm stamps its own messages (reset, idle) monotonically above everything it
+        published before, so any joint state + pose pair newer than the newest stamp seen
+        before the call describes the arm after the reset.
+        """
+        before = self._latest_stamp_ns
+        self._joints.clear()
+        self._poses.clear()
+        future = self._reset_client.call_async(Trigger.Request())
+        if not self.ros.spin_until(future.done, self.timeout_s):
+            self._reset_client.remove_pending_request(future)
+            raise ArmTimeoutError(f"arm did not answer {contract.RESET_SERVICE} within "
+                                  f"{self.timeout_s:.1f} s")
+        response = future.result()
+        if not response.success:
+            raise RuntimeError(f"arm refused reset: {response.message}")
+
+        def fresh() -> int | None:
+            stamps = [s for s in self._joints if s > before and s in self._poses]
+            return min(stamps) if stamps else None
+
+        if not self.ros.spin_until(lambda: fresh() is not None, self.timeout_s):
+            raise ArmTimeoutError(f"arm reset but published no {contract.JOINT_STATES_TOPIC} + "
+                                  f"{contract.EE_POSE_TOPIC} within {self.timeout_s:.1f} s")
+        stamp = fresh()
+        position, quat = self._poses[stamp]
+        return ArmState(self._joints[stamp], position, quat, stamp)
+
+    def step(self, increment: np.ndarray) -> ArmState:
+        stamp_ns = max(time.time_ns(), self._last_stamp_ns + 1)
+        self._last_stamp_ns = stamp_ns
+        self._joints.clear()
+        self._poses.clear()
+        self._cmd_pub.publish(increment_msg(np.asarray(increment), ns_to_stamp(stamp_ns)))
+        answered = self.ros.spin_until(
+            lambda: (stamp_ns in self._joints and stamp_ns in self._poses)
+            or stamp_ns in self._refused, self.timeout_s)
+        if stamp_ns in self._refused:
+            raise ContractError(f"arm refused the command: {self._refused.pop(stamp_ns)}")
+        if not answered:
+            silent = [t for t, got in ((contract.JOINT_STATES_TOPIC, stamp_ns in self._joints),
+                                       (contract.EE_POSE_TOPIC, stamp_ns in self._poses))
+                      if not got]
+            raise ArmTimeoutError(f"arm did not answer step {stamp_ns} within "
+                                  f"{self.timeout_s:.1f} s: silent {silent}")
+        position, quat = self._poses[stamp_ns]
+        return ArmState(self._joints[stamp_ns], position, quat, stamp_ns)
+
+    def close(self) -> None:
+        """The interface owns the node; nothing per-arm to release."""
+
+
+class RosEpsilonSource:
+    """Announces each epoch on ``pccl/epoch`` and waits for the curriculum's epsilon."""
+
+    def __init__(self, ros: AgentRosInterface, timeout_s: float) -> None:
+        self.ros = ros
+        self.timeout_s = timeout_s
+        self._epoch_pub = ros.node.create_publisher(Int64, contract.EPOCH_TOPIC, LATCHED_QOS)
+        ros.node.create_subscription(Float64MultiArray, contract.CURRICULUM_TOPIC,
+                                     self._on_curriculum, LATCHED_QOS)
+        self._received: dict[int, float] = {}
+
+    def _on_curriculum(self, msg: Float64MultiArray) -> None:
+        if len(msg.data) == 2 and np.all(np.isfinite(msg.data)):
+            self._received[int(msg.data[0])] = float(msg.data[1])
+
+    def wait_for_curriculum(self, timeout_s: float) -> None:
+        node = self.ros.node
+        if not self.ros.spin_until(
+                lambda: self._epoch_pub.get_subscription_count() > 0
+                and node.count_publishers(contract.CURRICULUM_TOPIC) > 0, timeout_s):
+            raise ArmTimeoutError(f"no curriculum node after {timeout_s:.0f} s: nobody "
+                                  f"subscribes {contract.EPOCH_TOPIC} or publishes "
+                                  f"{contract.CURRICULUM_TOPIC}")
+
+    def epsilon_for(self, epoch: int) -> float:
+        self._received.pop(epoch, None)
+        self._epoch_pub.publish(Int64(data=int(epoch)))
+        if not self.ros.spin_until(lambda: epoch in self._received, self.timeout_s):
+            raise ArmTimeoutError(f"curriculum did not publish epsilon for epoch {epoch} on "
+                                  f"{contract.CURRICULUM_TOPIC} within {self.timeout_s:.1f} s")
+        epsilon = self._received[epoch]
+        if not (np.isfinite(epsilon) and epsilon > 0):
+            raise ContractError(f"curriculum sent an invalid epsilon {epsilon} for epoch {epoch}")
+        return epsilon

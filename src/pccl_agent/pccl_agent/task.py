@@ -1,0 +1,172 @@
+"""The paper's reach task, ROS-free: observations, distances, success, rewards, actions.
+
+A pose is kept as position (3,) + quaternion xyzw (4,) ("pose7") for exact distances; the
+network sees state and goal in the chosen orientation encoding ("rpy" as the paper, or a
+continuous "quat"). The UVFA input is concat(state, goal, epsilon).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pccl_agent.rotations import (
+    canonical_quat,
+    geodesic_angle,
+    quat_to_rpy,
+    rpy_to_quat,
+    wrap_angle,
+)
+from pccl_msgs_py.arm import ArmState
+from pccl_msgs_py.contract import MAX_STEP_RAD, NUM_JOINTS, POSITION_LIMITS
+from pccl_sim_bridge.goal_sampler import paper_wrist_1
+
+REWARDS = ("dense", "sparse")
+ORIENTATION_DISTANCES = ("geodesic", "euler")
+ENCODINGS = ("rpy", "quat")
+_LIMITS = POSITION_LIMITS.tolist()
+
+
+@dataclass
+class TaskConfig:
+    """The reach task as the paper defines it (defaults), with its open choices as fields."""
+
+    reward: str = "dense"
+    """'dense': 1 on success else -(w_p d_pos + w_o d_orient); 'sparse': 1 or sparse_penalty."""
+    position_weight: float = 0.5
+    """Weight of the position distance in the dense reward (the paper's alpha)."""
+    orientation_weight: float = 0.5
+    """Weight of the orientation distance in the dense reward (the paper's beta)."""
+    sparse_penalty: float = -0.02
+    """Sparse reward of a step that does not succeed (the paper's energy cost)."""
+    orientation_distance: str = "geodesic"
+    """'geodesic': rotation angle between the poses (rad); 'euler': norm of the wrapped
+    roll-pitch-yaw difference, paper style."""
+    encoding: str = "rpy"
+    """Orientation in state and goal: 'rpy' (the paper) or 'quat' (continuous, qw >= 0)."""
+    max_steps: int = 100
+    """Steps per episode; an episode also ends at the first success."""
+    wrist_coupling: bool = True
+    """wrist_1 follows shoulder_lift and elbow (the paper's action equation)."""
+    action_scale: float = MAX_STEP_RAD
+    """Joint change (rad) of an action of 1; the paper's pi/6."""
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first invalid field."""
+        if self.reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got '{self.reward}'")
+        if self.orientation_distance not in ORIENTATION_DISTANCES:
+            raise ValueError(f"orientation_distance must be one of {ORIENTATION_DISTANCES}, "
+                             f"got '{self.orientation_distance}'")
+        if self.encoding not in ENCODINGS:
+            raise ValueError(f"encoding must be one of {ENCODINGS}, got '{self.encoding}'")
+        if self.position_weight < 0 or self.orientation_weight < 0:
+            raise ValueError("position_weight and orientation_weight must be >= 0")
+        if not math.isclose(self.position_weight + self.orientation_weight, 1.0):
+            raise ValueError("position_weight + orientation_weight must be 1 (the paper's rule)")
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+        if not (0 < self.action_scale <= MAX_STEP_RAD + 1e-12):
+            raise ValueError(f"action_scale must be in (0, pi/6], got {self.action_scale}")
+
+
+class ReachTask:
+    """Turns arm states and goals into network inputs, rewards and increments."""
+
+    def __init__(self, config: TaskConfig | None = None) -> None:
+        self.config = config or TaskConfig()
+        self.config.validate()
+        self.orient_dim = 3 if self.config.encoding == "rpy" else 4
+        self.goal_dim = 3 + self.orient_dim
+        self.state_dim = self.goal_dim + NUM_JOINTS
+        self.obs_dim = self.state_dim + self.goal_dim + 1  # UVFA: + epsilon
+        self.act_dim = NUM_JOINTS
+
+    # -- encodings ---------------------------------------------------------------------
+    def encode_pose(self, pose7: np.ndarray) -> np.ndarray:
+        """Goal-space vectors (..., goal_dim) of poses (..., 7) = position + quat xyzw."""
+        pose7 = np.asarray(pose7, dtype=np.float64)
+        quat = canonical_quat(pose7[..., 3:7])
+        orient = quat_to_rpy(quat) if self.config.encoding == "rpy" else quat
+        return np.concatenate([pose7[..., :3], orient], axis=-1)
+
+    def decode_pose(self, goal_vec: np.ndarray) -> np.ndarray:
+        """Poses (..., 7) of goal-space vectors (..., goal_dim)."""
+        goal_vec = np.asarray(goal_vec, dtype=np.float64)
+        orient = goal_vec[..., 3:]
+        if self.config.encoding == "rpy":
+            quat = rpy_to_quat(orient)
+        else:
+            quat = orient / np.linalg.norm(orient, axis=-1, keepdims=True)
+        return np.concatenate([goal_vec[..., :3], quat], axis=-1)
+
+    @staticmethod
+    def pose7(state: ArmState) -> np.ndarray:
+        """The achieved pose (7,) of an arm state."""
+        return np.concatenate([state.ee_position, state.ee_quat_xyzw])
+
+    def state_vector(self, state: ArmState) -> np.ndarray:
+        """The paper's state (state_dim,): tool pose then the six joint angles."""
+        return np.concatenate([self.encode_pose(self.pose7(state)), state.joint_positions])
+
+    def observation(self, state_vec: np.ndarray, goal_vec: np.ndarray,
+                    epsilon: float | np.ndarray) -> np.ndarray:
+        """The UVFA input (..., obs_dim) = concat(state, goal, epsilon)."""
+        eps = np.asarray(epsilon, dtype=np.float64)[..., None] * np.ones(
+            (*np.shape(state_vec)[:-1], 1))
+        return np.concatenate([state_vec, goal_vec, eps], axis=-1)
+
+    # -- distances, success, reward ----------------------------------------------------
+    def distances(self, achieved7: np.ndarray, desired7: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        """(position distance m, orientation distance rad), each (...,)."""
+        achieved7 = np.asarray(achieved7, dtype=np.float64)
+        desired7 = np.asarray(desired7, dtype=np.float64)
+        if achieved7.ndim == 1 and desired7.ndim == 1 and \
+                self.config.orientation_distance == "geodesic":
+            a, d = achieved7.tolist(), desired7.tolist()  # per-step path: scalar math
+            d_pos = math.dist(a[:3], d[:3])
+            dot = abs(a[3] * d[3] + a[4] * d[4] + a[5] * d[5] + a[6] * d[6])
+            return np.float64(d_pos), np.float64(2.0 * math.acos(min(1.0, dot)))
+        d_pos = np.linalg.norm(achieved7[..., :3] - desired7[..., :3], axis=-1)
+        if self.config.orientation_distance == "geodesic":
+            d_orient = geodesic_angle(achieved7[..., 3:7], desired7[..., 3:7])
+        else:
+            diff = wrap_angle(quat_to_rpy(achieved7[..., 3:7]) - quat_to_rpy(desired7[..., 3:7]))
+            d_orient = np.linalg.norm(diff, axis=-1)
+        return d_pos, d_orient
+
+    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray,
+                       epsilon: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(reward, success) for poses (..., 7) at precision ``epsilon``; vectorized so
+        replay relabelling never calls back into the arm."""
+        d_pos, d_orient = self.distances(achieved, desired)
+        eps = np.asarray(epsilon, dtype=np.float64)
+        success = (d_pos <= eps) & (d_orient <= eps)
+        if self.config.reward == "dense":
+            penalty = -(self.config.position_weight * d_pos
+                        + self.config.orientation_weight * d_orient)
+        else:
+            penalty = np.full(np.shape(success), self.config.sparse_penalty)
+        return np.where(success, 1.0, penalty), success
+
+    # -- actions -----------------------------------------------------------------------
+    def action_to_increment(self, action: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """Joint increment (6,) rad for a policy action (6,) in [-1, 1] at joints (6,).
+
+        With the wrist coupling, wrist_1's increment is whatever brings it to the coupled
+        angle of the new shoulder_lift and elbow targets (the action's 4th value is
+        ignored), cut to one step's maximum: when |a_2 + a_3| > 1 the wrist catches up on
+        the next step.
+        """
+        scale = self.config.action_scale
+        increment = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
+        increment *= scale
+        if self.config.wrist_coupling:
+            lift = min(max(joints[1] + increment[1], _LIMITS[1][0]), _LIMITS[1][1])
+            elbow = min(max(joints[2] + increment[2], _LIMITS[2][0]), _LIMITS[2][1])
+            wrist = min(max(paper_wrist_1(lift, elbow), _LIMITS[3][0]), _LIMITS[3][1])
+            increment[3] = min(max(wrist - joints[3], -scale), scale)
+        return increment

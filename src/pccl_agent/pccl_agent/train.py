@@ -1,0 +1,187 @@
+"""``train``: PCCL-DDPG on the UR5e reach task, the paper's defaults unless told otherwise.
+
+transport ros (default): sim_node, curriculum_node and this agent run as separate
+processes talking over DDS, exactly as the agent would drive a real arm. transport inproc:
+the same trainer against the simulator in this process, for fast experiments; one seed
+gives the same learning curve on both.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from pccl_agent.checkpoint import CheckpointError
+from pccl_agent.config import (
+    CURRICULUM_ALIASES,
+    ConfigError,
+    ExperimentConfig,
+    apply_overrides,
+    load_yaml,
+    paper_defaults_for,
+)
+from pccl_curriculum.schedules import KINDS
+from pccl_msgs_py.arm import ArmTimeoutError
+
+logger = logging.getLogger("pccl_agent.train")
+
+EXIT_CONFIG, EXIT_SILENT, EXIT_NODE_DIED = 2, 3, 4
+
+FLAG_FIELDS: dict[str, tuple[str, str]] = {
+    "reward": ("task", "reward"),
+    "e0": ("curriculum", "e0"),
+    "em": ("curriculum", "em"),
+    "decay_epochs": ("curriculum", "decay_epochs"),
+    "alpha": ("curriculum", "alpha"),
+    "epochs": ("train", "epochs"),
+    "seed": ("train", "seed"),
+    "transport": ("train", "transport"),
+    "arm_mode": ("train", "arm_mode"),
+    "run_dir": ("train", "run_dir"),
+    "episodes_per_epoch": ("train", "episodes_per_epoch"),
+    "eval_every": ("train", "eval_every"),
+    "eval_goals": ("train", "eval_goals"),
+    "buffer_size": ("train", "buffer_size"),
+    "namespace": ("train", "namespace"),
+}
+"""Flag -> (section, field). Every other field is reachable with --set section.field=value."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="train",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Precedence: defaults < paper defaults for the reward < --config < flags < --set."
+               "\nExit codes: 0 done, 2 bad configuration, 3 a node went silent (resumable), "
+               "4 a node died.",
+    )
+    p.add_argument("--config", metavar="FILE.yaml",
+                   help="YAML with sections train/task/ddpg/curriculum/goals")
+    p.add_argument("--reward", choices=("dense", "sparse"), help="reward (default dense)")
+    p.add_argument("--curriculum", choices=(*CURRICULUM_ALIASES, *KINDS),
+                   help="pccl = the paper's power decay (default); none = fixed e_m baseline")
+    p.add_argument("--e0", type=float, help="start precision (dense 0.15, sparse 0.25)")
+    p.add_argument("--em", type=float, help="final precision e_m (default 0.05)")
+    p.add_argument("--decay-epochs", type=int, help="epochs to reach e_m, the paper's s "
+                                                    "(dense 1000, sparse 2500)")
+    p.add_argument("--alpha", type=float, help="power-decay exponent (default 0.8)")
+    p.add_argument("--epochs", type=int, help="training epochs (default 3000)")
+    p.add_argument("--seed", type=int, help="master seed (default 0)")
+    p.add_argument("--transport", choices=("ros", "inproc"), help="default ros")
+    p.add_argument("--arm-mode", choices=("kinematic", "dynamic"), help="default kinematic")
+    p.add_argument("--run-dir", help="run folder (default runs/<date>-<reward>-<curr>-s<seed>)")
+    p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its "
+                   "last checkpoint (its config.yaml is used; --epochs may extend it)")
+    p.add_argument("--episodes-per-epoch", type=int, help="default 10")
+    p.add_argument("--eval-every", type=int, help="default 100")
+    p.add_argument("--eval-goals", type=int, help="default 100")
+    p.add_argument("--buffer-size", type=int, help="replay capacity (default 5e6)")
+    p.add_argument("--namespace", help="ROS namespace of the graph")
+    p.add_argument("--attach", action="store_true",
+                   help="ros transport: use already running arm and curriculum nodes")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="any config field, YAML-typed, e.g. --set ddpg.batch_size=256")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--print-config", action="store_true",
+                   help="print the resolved config and exit")
+    return p
+
+
+def resolve_config(args: argparse.Namespace) -> ExperimentConfig:
+    """Defaults < paper defaults for the reward < YAML < flags < --set; validated."""
+    file_cfg = load_yaml(args.config) if args.config else {}
+    flag_cfg: dict[str, dict[str, Any]] = {}
+    for flag, (section, name) in FLAG_FIELDS.items():
+        value = getattr(args, flag, None)
+        if value is not None:
+            flag_cfg.setdefault(section, {})[name] = value
+    if args.curriculum is not None:
+        kind = CURRICULUM_ALIASES.get(args.curriculum, args.curriculum)
+        flag_cfg.setdefault("curriculum", {})["kind"] = kind
+    if args.attach:
+        flag_cfg.setdefault("train", {})["spawn_nodes"] = False
+    if args.no_progress:
+        flag_cfg.setdefault("train", {})["progress"] = False
+    for item in args.set:
+        key, sep, raw = item.partition("=")
+        section, dot, name = key.partition(".")
+        if not (sep and dot):
+            raise ConfigError(f"--set needs SECTION.FIELD=VALUE, got '{item}'")
+        flag_cfg.setdefault(section, {})[name] = yaml.safe_load(raw)
+
+    reward = flag_cfg.get("task", {}).get("reward", file_cfg.get("task", {}).get("reward",
+                                                                                  "dense"))
+    config = ExperimentConfig()
+    apply_overrides(config, {"curriculum": paper_defaults_for(reward)})
+    apply_overrides(config, file_cfg)
+    apply_overrides(config, flag_cfg)
+    return config.validate()
+
+
+def default_run_dir(config: ExperimentConfig) -> Path:
+    kind = {"power": "pccl", "constant": "baseline"}.get(config.curriculum.kind,
+                                                          config.curriculum.kind)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{stamp}-{config.task.reward}-{kind}-s{config.train.seed}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    args = build_parser().parse_args(argv)
+    try:
+        if args.resume:
+            run_dir = Path(args.resume)
+            config = ExperimentConfig()
+            apply_overrides(config, load_yaml(run_dir / "config.yaml"))
+            if args.epochs is not None:
+                config.train.epochs = args.epochs
+            if args.no_progress:
+                config.train.progress = False
+            config.validate()
+        else:
+            config = resolve_config(args)
+            run_dir = Path(config.train.run_dir) if config.train.run_dir else \
+                default_run_dir(config)
+            config.train.run_dir = str(run_dir)
+    except ConfigError as exc:
+        print(f"train: configuration error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    if args.print_config:
+        print(yaml.safe_dump(config.to_dict(), sort_keys=False))
+        return 0
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+
+    from pccl_agent.session import TrainingSession  # heavy imports after argument checks
+
+    try:
+        with TrainingSession(config, run_dir, resume=bool(args.resume)) as session:
+            result = session.run()
+    except ArmTimeoutError as exc:
+        print(f"train: {exc}\ntrain: stopped; continue with: train --resume {run_dir}",
+              file=sys.stderr)
+        return EXIT_SILENT
+    except CheckpointError as exc:
+        print(f"train: cannot resume: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+    except RuntimeError as exc:
+        if "exited with code" in str(exc):
+            print(f"train: {exc}\ntrain: continue with: train --resume {run_dir}",
+                  file=sys.stderr)
+            return EXIT_NODE_DIED
+        raise
+    (run_dir / "summary.json").write_text(json.dumps(result, indent=2))
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

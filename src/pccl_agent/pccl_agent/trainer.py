@@ -1,0 +1,215 @@
+"""The PCCL training loop (the paper's Algorithm 1), ROS-free.
+
+It talks to an ``Arm`` (in-process simulator or ROS topics) and an ``EpsilonSource``
+(the schedule itself, or the curriculum node), so the ros and inproc transports run this
+same code and, for one seed, give the same transitions and the same learning curve.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from pccl_agent.checkpoint import load_checkpoint, save_checkpoint
+from pccl_agent.config import ExperimentConfig
+from pccl_agent.ddpg import DDPG
+from pccl_agent.replay_buffer import ReplayBuffer
+from pccl_agent.rollout import EpisodeResult, replay_fields, run_episode
+from pccl_agent.task import ReachTask
+from pccl_curriculum.schedules import epsilon_at
+from pccl_msgs_py.arm import Arm
+from pccl_sim_bridge.goal_sampler import Goal, GoalSampler
+from pccl_sim_bridge.kinematics import UR5eKinematics
+
+logger = logging.getLogger(__name__)
+
+METRIC_COLUMNS = ("epoch", "epsilon", "train_success", "eval_success", "env_steps", "wall_s",
+                  "episodes", "critic_loss", "actor_loss", "q_mean", "eval_pos_err",
+                  "eval_orient_err")
+EVAL_SEED_OFFSET = 1_000_003
+"""Evaluation goals come from seed + this, so they never overlap the training goals' stream."""
+
+
+class EpsilonSource(Protocol):
+    """Where the precision of an epoch comes from."""
+
+    def epsilon_for(self, epoch: int) -> float:
+        """Epsilon to train epoch ``epoch`` with."""
+        ...
+
+
+@dataclass
+class ScheduleEpsilon:
+    """The in-process source: the same schedule function the curriculum node runs."""
+
+    config: object
+
+    def epsilon_for(self, epoch: int) -> float:
+        return epsilon_at(self.config, epoch)
+
+
+def seeds_for(seed: int) -> dict[str, int]:
+    """Independent child seeds of the master seed, one per random stream."""
+    names = ("goals", "explore", "replay", "torch", "sim")
+    children = np.random.SeedSequence(seed).spawn(len(names))
+    return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
+
+
+class Trainer:
+    """Runs epochs of rollouts and DDPG updates, evaluates, logs and checkpoints."""
+
+    def __init__(self, config: ExperimentConfig, arm: Arm, epsilon_source: EpsilonSource,
+                 run_dir: Path, on_epoch: Callable[[dict], None] | None = None) -> None:
+        self.config = config.validate()
+        self.arm = arm
+        self.epsilon_source = epsilon_source
+        self.run_dir = Path(run_dir)
+        self.on_epoch = on_epoch
+        seeds = seeds_for(config.train.seed)
+        self.task = ReachTask(config.task)
+        kinematics = UR5eKinematics()
+        self.goal_sampler = GoalSampler(config.goals, kinematics, seed=seeds["goals"])
+        eval_sampler = GoalSampler(config.goals, kinematics,
+                                   seed=config.train.seed + EVAL_SEED_OFFSET)
+        self.eval_goals: list[Goal] = [eval_sampler.sample()
+                                       for _ in range(config.train.eval_goals)]
+        self.explore_rng = np.random.default_rng(seeds["explore"])
+        self.agent = DDPG(self.task.obs_dim, self.task.act_dim, config.ddpg, seed=seeds["torch"])
+        self.buffer = ReplayBuffer(config.train.buffer_size, replay_fields(self.task),
+                                   seed=seeds["replay"])
+        self.epoch = 0  # next epoch to run
+        self.env_steps = 0
+        self.wall_s = 0.0
+        self.last_eval: float | None = None
+
+    # -- rollouts ----------------------------------------------------------------------
+    def run_episode(self, goal: Goal, epsilon: float, explore: bool,
+                    collect: bool) -> EpisodeResult:
+        """One episode from the initial pose towards ``goal`` at precision ``epsilon``."""
+        return run_episode(self.task, self.agent, self.arm, goal, epsilon, explore,
+                           self.explore_rng, collect)
+
+    def evaluate(self, epsilon: float | None = None) -> dict[str, float]:
+        """Greedy policy on the fixed evaluation goals at ``epsilon`` (default e_m)."""
+        eps = self.config.final_precision if epsilon is None else epsilon
+        results = [self.run_episode(g, eps, explore=False, collect=False)
+                   for g in self.eval_goals]
+        return {"success": float(np.mean([r.success for r in results])),
+                "pos_err": float(np.median([r.final_pos_err for r in results])),
+                "orient_err": float(np.median([r.final_orient_err for r in results]))}
+
+    # -- the loop ----------------------------------------------------------------------
+    def _sample(self, batch_size: int) -> dict[str, np.ndarray]:
+        b = self.buffer.sample(batch_size)
+        eps = b["epsilon"][:, None]
+        return {"obs": np.concatenate([b["state"], b["goal"], eps], axis=1),
+                "next_obs": np.concatenate([b["next_state"], b["goal"], eps], axis=1),
+                "action": b["action"], "reward": b["reward"], "done": b["done"]}
+
+    def train_epoch(self, epoch: int) -> dict[str, float | int | str]:
+        """Collect ``episodes_per_epoch`` episodes at this epoch's epsilon, then update."""
+        t0 = time.perf_counter()
+        epsilon = float(self.epsilon_source.epsilon_for(epoch))
+        cfg = self.config.train
+        successes = 0
+        for _ in range(cfg.episodes_per_epoch):
+            result = self.run_episode(self.goal_sampler.sample(), epsilon, explore=True,
+                                      collect=True)
+            # The whole episode enters replay only once it is complete: an arm failure
+            # mid-episode (an exception above) leaves no partial episode behind.
+            self.buffer.add_batch(**result.transitions)
+            if self.config.ddpg.normalize_inputs:
+                t = result.transitions
+                eps = t["epsilon"][:, None]
+                self.agent.update_normalizer(np.concatenate([t["state"], t["goal"], eps], 1))
+            successes += result.success
+            self.env_steps += result.steps
+        stats = self.agent.train(self._sample, self.config.ddpg.updates_per_epoch)
+        eval_success: float | str = ""
+        eval_pos = eval_orient = ""
+        if (epoch + 1) % cfg.eval_every == 0 or epoch + 1 == cfg.epochs:
+            ev = self.evaluate()
+            eval_success, eval_pos, eval_orient = ev["success"], ev["pos_err"], ev["orient_err"]
+            self.last_eval = ev["success"]
+        self.wall_s += time.perf_counter() - t0
+        return {"epoch": epoch, "epsilon": epsilon,
+                "train_success": successes / cfg.episodes_per_epoch,
+                "eval_success": eval_success, "env_steps": self.env_steps,
+                "wall_s": round(self.wall_s, 3), "episodes": cfg.episodes_per_epoch,
+                "critic_loss": stats["critic_loss"], "actor_loss": stats["actor_loss"],
+                "q_mean": stats["q_mean"], "eval_pos_err": eval_pos,
+                "eval_orient_err": eval_orient}
+
+    def run(self, logger_cb: Callable[[dict], None] | None = None) -> dict[str, float | None]:
+        """Train from ``self.epoch`` to the configured number of epochs."""
+        cfg = self.config.train
+        metrics_path = self.run_dir / "metrics.csv"
+        new_file = not metrics_path.exists()
+        with metrics_path.open("a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=METRIC_COLUMNS)
+            if new_file:
+                writer.writeheader()
+            while self.epoch < cfg.epochs:
+                row = self.train_epoch(self.epoch)
+                writer.writerow(row)
+                fh.flush()
+                self.epoch += 1
+                if self.epoch % cfg.checkpoint_every == 0 or self.epoch == cfg.epochs:
+                    self.save()
+                if logger_cb is not None:
+                    logger_cb(row)
+        return {"final_eval_success": self.last_eval, "env_steps": self.env_steps,
+                "wall_s": self.wall_s}
+
+    # -- persistence -------------------------------------------------------------------
+    def save(self) -> None:
+        """Atomic checkpoint of everything needed to continue exactly here."""
+        save_checkpoint(self.run_dir / "checkpoint.pt", {
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "wall_s": self.wall_s,
+            "last_eval": self.last_eval,
+            "agent": self.agent.state_dict(),
+            "rng": {"goals": self.goal_sampler.rng.bit_generator.state,
+                    "explore": self.explore_rng.bit_generator.state,
+                    "replay": self.buffer.rng.bit_generator.state},
+        })
+        if self.config.train.persist_replay:
+            save_checkpoint(self.run_dir / "replay.pt", self.buffer.state_dict())
+
+    def restore(self) -> None:
+        """Continue from the run folder's checkpoint (and replay, if it was persisted)."""
+        state = load_checkpoint(self.run_dir / "checkpoint.pt")
+        self.agent.load_state_dict(state["agent"])
+        self.goal_sampler.rng.bit_generator.state = state["rng"]["goals"]
+        self.explore_rng.bit_generator.state = state["rng"]["explore"]
+        self.buffer.rng.bit_generator.state = state["rng"]["replay"]
+        self.epoch = int(state["epoch"])
+        self.env_steps = int(state["env_steps"])
+        self.wall_s = float(state["wall_s"])
+        self.last_eval = state["last_eval"]
+        replay = self.run_dir / "replay.pt"
+        if self.config.train.persist_replay and replay.exists():
+            self.buffer.load_state_dict(load_checkpoint(replay))
+        truncate_metrics(self.run_dir / "metrics.csv", self.epoch)
+
+
+def truncate_metrics(path: Path, epochs_done: int) -> None:
+    """Drop metric rows of epochs after the checkpoint, so a resume never duplicates one."""
+    if not path.exists():
+        return
+    with path.open(newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if int(r["epoch"]) < epochs_done]
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=METRIC_COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    tmp.replace(path)

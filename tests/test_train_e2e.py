@@ -1,0 +1,126 @@
+"""End-to-end: the train entry point over real DDS and in process, and its failure modes."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from pccl_agent import train
+from pccl_agent.checkpoint import load_checkpoint
+from pccl_curriculum.schedules import ScheduleConfig, epsilon_at
+
+TINY = ["--epochs", "3", "--eval-every", "3", "--eval-goals", "3", "--buffer-size", "20000",
+        "--no-progress", "--set", "train.checkpoint_every=1"]
+LOOSE = ["--e0", "0.4", "--em", "0.2", "--decay-epochs", "2"]
+
+
+def run_train(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "pccl_agent.train", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def read_metrics(run_dir: Path) -> list[dict[str, str]]:
+    with (run_dir / "metrics.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.ros
+def test_ros_training_smoke_uses_the_curriculum_nodes_epsilon(ros_domain: int,
+                                                             tmp_path: Path) -> None:
+    run_dir = tmp_path / "ros"
+    proc = run_train(*TINY, *LOOSE, "--run-dir", str(run_dir))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = read_metrics(run_dir)
+    assert [int(r["epoch"]) for r in rows] == [0, 1, 2]
+    schedule = ScheduleConfig(kind="power", e0=0.4, em=0.2, decay_epochs=2, alpha=0.8)
+    for row in rows:  # the epsilon each epoch trained with is the node's value for it
+        assert float(row["epsilon"]) == epsilon_at(schedule, int(row["epoch"]))
+    assert rows[-1]["eval_success"] != ""
+    assert int(rows[-1]["env_steps"]) > 0
+    assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] == 3
+    assert (run_dir / "curriculum_node.log").exists() and (run_dir / "sim_node.log").exists()
+    assert list((run_dir / "tb").glob("events.out.tfevents.*"))
+
+
+@pytest.mark.ros
+def test_ros_and_inproc_transports_give_identical_transitions(ros_domain: int,
+                                                              tmp_path: Path) -> None:
+    common = ["--epochs", "2", "--eval-every", "2", "--eval-goals", "2", "--buffer-size",
+              "5000", "--no-progress", "--set", "train.persist_replay=true", "--seed", "7"]
+    runs = {}
+    for transport in ("ros", "inproc"):
+        run_dir = tmp_path / transport
+        proc = run_train(*common, "--transport", transport, "--run-dir", str(run_dir))
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        runs[transport] = run_dir
+    replay = {t: load_checkpoint(d / "replay.pt") for t, d in runs.items()}
+    assert replay["ros"]["size"] == replay["inproc"]["size"] > 0
+    for name, ros_value in replay["ros"]["data"].items():
+        inproc_value = np.asarray(replay["inproc"]["data"][name])
+        assert np.array_equal(np.asarray(ros_value), inproc_value), name
+    agents = {t: load_checkpoint(d / "checkpoint.pt")["agent"] for t, d in runs.items()}
+    for name, tensor in agents["ros"]["actor"].items():
+        assert torch.equal(tensor, agents["inproc"]["actor"][name]), name
+    def without_wall_time(run_dir: Path) -> list[dict[str, str]]:
+        return [{k: v for k, v in row.items() if k != "wall_s"} for row in read_metrics(run_dir)]
+
+    assert without_wall_time(runs["ros"]) == without_wall_time(runs["inproc"])
+
+
+def test_malformed_yaml_is_refused_before_anything_starts(tmp_path: Path, capsys) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("train: [epochs: 3\n")
+    assert train.main(["--config", str(bad), "--run-dir", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "not valid YAML" in err and str(bad) in err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize(("args", "named"), [
+    (["--e0", "-1"], "e0"),
+    (["--epochs", "0"], "epochs"),
+    (["--set", "ddpg.gamma=1.5"], "gamma"),
+    (["--set", "task.nonsense=1"], "task.nonsense"),
+    (["--em", "0.5", "--e0", "0.1"], "em"),
+])
+def test_out_of_range_hyperparameters_name_the_field(tmp_path: Path, args: list[str],
+                                                     named: str, capsys) -> None:
+    assert train.main([*args, "--run-dir", str(tmp_path / "r")]) == 2
+    assert named in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.ros
+def test_silent_arm_exits_naming_the_topic_and_leaves_a_checkpoint(ros_domain: int,
+                                                                  tmp_path: Path) -> None:
+    run_dir = tmp_path / "silent"
+    proc = run_train(*TINY, "--attach", "--run-dir", str(run_dir),
+                     "--set", "train.discovery_timeout_s=2.0", timeout=60)
+    assert proc.returncode == 3, proc.stderr[-2000:]
+    assert "pccl/joint_increment" in proc.stderr and "--resume" in proc.stderr
+    assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] == 0
+
+
+@pytest.mark.ros
+def test_silent_curriculum_is_named(ros_domain: int, tmp_path: Path, node_processes) -> None:
+    node_processes.start("pccl_sim_bridge.sim_node", "--ros-args", "-p", "mode:=kinematic")
+    proc = run_train(*TINY, "--attach", "--run-dir", str(tmp_path / "r"),
+                     "--set", "train.discovery_timeout_s=6.0", timeout=60)
+    assert proc.returncode == 3, proc.stderr[-2000:]
+    assert "pccl/curriculum" in proc.stderr
+
+
+def test_resume_continues_without_duplicated_or_missing_epochs(tmp_path: Path) -> None:
+    run_dir = tmp_path / "resume"
+    first = run_train(*TINY, "--transport", "inproc", "--run-dir", str(run_dir))
+    assert first.returncode == 0, first.stderr[-2000:]
+    again = run_train("--resume", str(run_dir), "--epochs", "5", "--no-progress")
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert [int(r["epoch"]) for r in read_metrics(run_dir)] == [0, 1, 2, 3, 4]
+    assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] == 5
