@@ -74,7 +74,7 @@ class NodeProcesses:
             if proc.poll() is None:
                 try:
                     self.stop(proc, grace_s=3.0)
-                except Exception:  # noqa: BLE001 - cleanup must never mask the test result
+                except Exception:
                     proc.kill()
 
 

@@ -8,8 +8,8 @@ success threshold, as in training; an episode ends at its first success.
 
 Goals come from the run's goal sampler config with the seed stream the trainer evaluates
 on (seed + 1000003): with --seed equal to the run's seed, --episodes equal to its
-eval_goals, --epsilon its e_m and the run's arm mode, the success rate is the run's last
-eval_success.
+eval_goals, --epsilon its e_m, the run's arm mode and no joint noise, the success rate is
+the run's last eval_success.
 """
 
 from __future__ import annotations

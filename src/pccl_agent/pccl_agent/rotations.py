@@ -21,20 +21,36 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     ], -2)
 
 
+GIMBAL_LOCK_SIN = 1.0 - 1e-12
+"""Beyond this |sin(pitch)| roll and yaw are not separable; yaw is set to 0 and the whole
+rotation about the vertical goes into roll, so the angles still encode the rotation (the
+paper's start pose sits exactly at pitch = pi/2)."""
+
+
 def quat_to_rpy(q: np.ndarray) -> np.ndarray:
     """Roll-pitch-yaw (..., 3) rad of quaternions (..., 4) xyzw; pitch in [-pi/2, pi/2]."""
     q = np.asarray(q, dtype=np.float64)
     if q.ndim == 1:  # the per-step path: scalar math is ~10x faster than ufuncs on 4 numbers
         x, y, z, w = q.tolist()
+        sin_pitch = 2 * (w * y - z * x)
+        if abs(sin_pitch) >= GIMBAL_LOCK_SIN:
+            sign = 1.0 if sin_pitch > 0 else -1.0
+            roll = math.atan2(sign * 2 * (x * y - z * w), 1 - 2 * (x * x + z * z))
+            return np.array([roll, sign * math.pi / 2, 0.0])
         return np.array([
             math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)),
-            math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x)))),
+            math.asin(sin_pitch),
             math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)),
         ])
     x, y, z, w = np.moveaxis(q, -1, 0)
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    sin_pitch = np.clip(2 * (w * y - z * x), -1.0, 1.0)
+    locked = np.abs(sin_pitch) >= GIMBAL_LOCK_SIN
+    sign = np.sign(sin_pitch)
+    roll = np.where(locked,
+                    np.arctan2(sign * 2 * (x * y - z * w), 1 - 2 * (x * x + z * z)),
+                    np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
+    pitch = np.where(locked, sign * np.pi / 2, np.arcsin(sin_pitch))
+    yaw = np.where(locked, 0.0, np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
     return np.stack([roll, pitch, yaw], -1)
 
 
@@ -58,9 +74,16 @@ def canonical_quat(q: np.ndarray) -> np.ndarray:
 
 
 def geodesic_angle(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """Angle (...,) rad in [0, pi] of the rotation taking q1 to q2 (xyzw, unit)."""
-    dot = np.abs(np.sum(np.asarray(q1) * np.asarray(q2), axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+    """Angle (...,) rad in [0, pi] of the rotation taking q1 to q2 (xyzw, unit).
+
+    4 atan2(|q1 - q2|, |q1 + q2|) with q2's sign matched to q1: exact to ~1e-16 near zero,
+    where 2 acos(|q1 . q2|) loses half the digits (~3e-8 rad for identical poses).
+    """
+    q1 = np.asarray(q1, dtype=np.float64)
+    q2 = np.asarray(q2, dtype=np.float64)
+    sign = np.where(np.sum(q1 * q2, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    q2 = sign * q2
+    return 4.0 * np.arctan2(np.linalg.norm(q1 - q2, axis=-1), np.linalg.norm(q1 + q2, axis=-1))
 
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:

@@ -128,8 +128,12 @@ class ReachTask:
                 self.config.orientation_distance == "geodesic":
             a, d = achieved7.tolist(), desired7.tolist()  # per-step path: scalar math
             d_pos = math.dist(a[:3], d[:3])
-            dot = abs(a[3] * d[3] + a[4] * d[4] + a[5] * d[5] + a[6] * d[6])
-            return np.float64(d_pos), np.float64(2.0 * math.acos(min(1.0, dot)))
+            qa, qd = a[3:], d[3:]
+            if qa[0] * qd[0] + qa[1] * qd[1] + qa[2] * qd[2] + qa[3] * qd[3] < 0:
+                qd = [-v for v in qd]
+            angle = 4.0 * math.atan2(math.dist(qa, qd), math.hypot(*(u + v for u, v in
+                                                                    zip(qa, qd, strict=True))))
+            return np.float64(d_pos), np.float64(angle)
         d_pos = np.linalg.norm(achieved7[..., :3] - desired7[..., :3], axis=-1)
         if self.config.orientation_distance == "geodesic":
             d_orient = geodesic_angle(achieved7[..., 3:7], desired7[..., 3:7])

@@ -87,6 +87,7 @@ class Trainer:
         self.epoch = 0  # next epoch to run
         self.env_steps = 0
         self.wall_s = 0.0
+        self._clock_origin = time.perf_counter()
         self.last_eval: float | None = None
 
     # -- rollouts ----------------------------------------------------------------------
@@ -115,7 +116,6 @@ class Trainer:
 
     def train_epoch(self, epoch: int) -> dict[str, float | int | str]:
         """Collect ``episodes_per_epoch`` episodes at this epoch's epsilon, then update."""
-        t0 = time.perf_counter()
         epsilon = float(self.epsilon_source.epsilon_for(epoch))
         cfg = self.config.train
         successes = 0
@@ -138,7 +138,7 @@ class Trainer:
             ev = self.evaluate()
             eval_success, eval_pos, eval_orient = ev["success"], ev["pos_err"], ev["orient_err"]
             self.last_eval = ev["success"]
-        self.wall_s += time.perf_counter() - t0
+        self.wall_s = time.perf_counter() - self._clock_origin
         return {"epoch": epoch, "epsilon": epsilon,
                 "train_success": successes / cfg.episodes_per_epoch,
                 "eval_success": eval_success, "env_steps": self.env_steps,
@@ -150,6 +150,9 @@ class Trainer:
     def run(self, logger_cb: Callable[[dict], None] | None = None) -> dict[str, float | None]:
         """Train from ``self.epoch`` to the configured number of epochs."""
         cfg = self.config.train
+        # wall_s counts everything since the run began (rollouts, updates, evaluations,
+        # checkpoints), continued across resumes.
+        self._clock_origin = time.perf_counter() - self.wall_s
         metrics_path = self.run_dir / "metrics.csv"
         new_file = not metrics_path.exists()
         with metrics_path.open("a", newline="") as fh:

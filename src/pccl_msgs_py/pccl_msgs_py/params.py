@@ -8,6 +8,7 @@ and the node's ``main`` refuses to start.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import typing
 from typing import Any, TypeVar
 
@@ -33,7 +34,7 @@ def field_docs(config_cls: type) -> dict[str, str]:
         return {}
     docs: dict[str, str] = {}
     body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
-    for prev, node in zip(body, body[1:], strict=False):
+    for prev, node in itertools.pairwise(body):
         if (isinstance(prev, ast.AnnAssign) and isinstance(prev.target, ast.Name)
                 and isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)
                 and isinstance(node.value.value, str)):

@@ -9,11 +9,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import rclpy
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-
-import rclpy
 
 
 def make_executor(*nodes: Node, context: Context | None = None) -> EventsExecutor:

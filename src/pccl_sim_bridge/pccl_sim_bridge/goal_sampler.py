@@ -34,6 +34,9 @@ def paper_wrist_1(shoulder_lift: float | np.ndarray, elbow: float | np.ndarray
     shoulder_lift + elbow + wrist_1 = 0, so the wrist_1 axis (and the tool roll) stays fixed;
     note the paper's first branch is discontinuous with it where the condition flips.
     """
+    if np.ndim(shoulder_lift) == 0 and np.ndim(elbow) == 0:  # per-step path: plain floats
+        lift_f, elbow_f = float(shoulder_lift), float(elbow)
+        return -PI - lift_f if abs(PI / 2 + lift_f) + elbow_f >= PI else -elbow_f - lift_f
     lift = np.asarray(shoulder_lift, dtype=np.float64)
     elb = np.asarray(elbow, dtype=np.float64)
     out = np.where(np.abs(PI / 2 + lift) + elb >= PI, -PI - lift, -elb - lift)

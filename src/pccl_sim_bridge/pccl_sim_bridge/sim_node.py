@@ -13,6 +13,7 @@ import argparse
 import sys
 import time
 
+import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException
@@ -20,7 +21,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-import rclpy
 from pccl_msgs_py import contract
 from pccl_msgs_py.contract import ContractError
 from pccl_msgs_py.conversions import (
@@ -123,8 +123,9 @@ class SimArmNode(Node):
 
     def _warn(self, stamp_ns: int, text: str, clamped: bool) -> None:
         self.get_logger().warning(text)
-        status = DiagnosticStatus(level=DiagnosticStatus.WARN, name=self.get_fully_qualified_name(),
-                                  message=text, hardware_id="ur5e_sim")
+        status = DiagnosticStatus(level=DiagnosticStatus.WARN,
+                                  name=self.get_fully_qualified_name(), message=text,
+                                  hardware_id="ur5e_sim")
         status.values = [KeyValue(key="stamp_ns", value=str(stamp_ns)),
                          KeyValue(key="moved", value="true" if clamped else "false")]
         self._status_pub.publish(status)
@@ -134,7 +135,8 @@ def build_arg_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="sim_node",
         description=describe_config(SimConfig, "Simulated UR5e arm node (MuJoCo, lockstep).")
-        + "\n  idle_publish_hz (default 10.0)\n      State rate while no command arrives (0 = off).",
+        + "\n  idle_publish_hz (default 10.0)"
+        "\n      State rate while no command arrives (0 = off).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--namespace", default="",

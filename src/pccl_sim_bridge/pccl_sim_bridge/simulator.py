@@ -135,7 +135,8 @@ class UR5eSim:
         self.data = mujoco.MjData(self.model)
         self._rng = np.random.default_rng(self.config.seed)
         # kv / kp per joint, read back from the compiled servos.
-        self._velocity_gain = -self.model.actuator_biasprm[:, 2] / self.model.actuator_gainprm[:, 0]
+        model = self.model
+        self._velocity_gain = -model.actuator_biasprm[:, 2] / model.actuator_gainprm[:, 0]
         self.setpoint = np.zeros(NUM_JOINTS)
         self.reset()
 
@@ -184,7 +185,7 @@ class UR5eSim:
         m, d = self.model, self.data
         chunk = cfg.substeps_per_check
         chunk_dt = chunk * cfg.timestep
-        n_chunks = max(1, int(math.ceil(cfg.control_period / chunk_dt - 1e-9)))
+        n_chunks = max(1, math.ceil(cfg.control_period / chunk_dt - 1e-9))
         delta = goal - start
         duration = move_duration(delta, cfg.max_acceleration)
         for k in range(1, n_chunks + 1):

@@ -1,0 +1,221 @@
+"""evaluate and load_policy: a tiny real run evaluated at a ladder of precisions, the
+trainer's own evaluation reproduced, and unusable checkpoints refused with exit code 2 (a
+crafted pickle included: it must not run)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import pickle
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from pccl_agent import evaluate, train
+from pccl_agent.checkpoint import FORMAT, CheckpointError
+from pccl_agent.policy import PolicyError, load_policy
+
+EPISODES = 5
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two epochs of a small-network inproc run, evaluated every epoch on 3 goals."""
+    path = tmp_path_factory.mktemp("run") / "run"
+    rc = train.main(["--transport", "inproc", "--epochs", "2", "--episodes-per-epoch", "2",
+                     "--eval-every", "1", "--eval-goals", "3", "--buffer-size", "2000",
+                     "--run-dir", str(path), "--no-progress",
+                     "--set", "ddpg.hidden=[32,32]", "--set", "ddpg.updates_per_epoch=4",
+                     "--set", "train.tensorboard=false"])
+    assert rc == 0
+    return path
+
+
+def run_eval(*args: str) -> int:
+    return evaluate.main(list(args))
+
+
+def test_evaluate_reports_each_precision(run_dir: Path, tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "eval.json"
+    assert run_eval("--checkpoint", str(run_dir), "--episodes", str(EPISODES),
+                    "--ladder", "0.02,0.10", "--json", str(out)) == 0
+    table = capsys.readouterr().out
+    assert "success" in table and "*  0.0500" in table  # e_m is the headline, marked
+    report = json.loads(out.read_text())
+    assert report["episodes"] == EPISODES and report["epoch"] == 2
+    assert report["epsilon"] == report["final_precision"] == 0.05
+    assert report["arm_mode"] == "kinematic" and report["position_noise_std"] == 0.0
+    rungs = report["results"]
+    assert [r["epsilon"] for r in rungs] == [0.02, 0.05, 0.10]
+    for r in rungs:
+        assert r["episodes"] == EPISODES
+        assert 0 <= r["successes"] <= EPISODES
+        assert r["success_rate"] == r["successes"] / EPISODES
+        for key in ("mean_pos_err", "median_pos_err"):
+            assert 0.0 <= r[key] < 2.0
+        for key in ("mean_orient_err", "median_orient_err"):
+            assert 0.0 <= r[key] <= math.pi + 1e-9
+        steps = r["mean_steps_to_success"]
+        assert (steps is None) == (r["successes"] == 0)
+        assert steps is None or 1 <= steps <= 100
+    # One goal set serves every rung: a rung alone gives the numbers it gave in the ladder.
+    assert run_eval("--checkpoint", str(run_dir), "--episodes", str(EPISODES),
+                    "--epsilon", "0.1", "--ladder", "none", "--json", str(out)) == 0
+    assert json.loads(out.read_text())["results"] == [rungs[2]]
+    # The checkpoint file works as well as the folder; --epsilon joins the ladder.
+    assert run_eval("--checkpoint", str(run_dir / "checkpoint.pt"), "--episodes", "2",
+                    "--epsilon", "0.03", "--ladder", "0.02,0.1", "--json", str(out)) == 0
+    again = json.loads(out.read_text())
+    assert again["epsilon"] == 0.03
+    assert [r["epsilon"] for r in again["results"]] == [0.02, 0.03, 0.1]
+
+
+def test_evaluate_reproduces_the_trainers_evaluation(run_dir: Path, tmp_path: Path) -> None:
+    """Seed, goals, arm and policy are the trainer's: its last eval row comes out again."""
+    with (run_dir / "metrics.csv").open() as fh:
+        last = list(csv.DictReader(fh))[-1]
+    out = tmp_path / "eval.json"
+    assert run_eval("--checkpoint", str(run_dir), "--episodes", "3", "--seed", "0",
+                    "--ladder", "none", "--json", str(out)) == 0
+    (rung,) = json.loads(out.read_text())["results"]
+    assert rung["success_rate"] == pytest.approx(float(last["eval_success"]), abs=1e-12)
+    assert rung["median_pos_err"] == pytest.approx(float(last["eval_pos_err"]), abs=1e-12)
+    assert rung["median_orient_err"] == pytest.approx(float(last["eval_orient_err"]),
+                                                      abs=1e-12)
+
+
+def test_load_policy_acts_like_the_checkpointed_agent(run_dir: Path) -> None:
+    policy = load_policy(run_dir)
+    assert policy.epoch == 2 and policy.final_precision == 0.05
+    state = torch.load(run_dir / "checkpoint.pt", weights_only=True)
+    actor = state["agent"]["actor"]
+    assert all(torch.equal(v, policy.agent.actor.state_dict()[k]) for k, v in actor.items())
+    rng = np.random.default_rng(0)
+    state_vec = rng.normal(size=policy.task.state_dim)
+    goal_vec = rng.normal(size=policy.task.goal_dim)
+    action = policy.act(state_vec, goal_vec, 0.05)
+    assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)
+    obs = policy.task.observation(state_vec, goal_vec, 0.05)
+    np.testing.assert_array_equal(action, policy.agent.act(obs))
+
+
+class _RunsCode:
+    """A pickle payload that runs a shell command when unpickled."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple:
+        return os.system, (f"touch {self.marker}",)
+
+
+def _bad_checkpoint(kind: str, good: Path, target: Path, marker: Path) -> None:
+    if kind == "truncated":
+        data = good.read_bytes()
+        target.write_bytes(data[: len(data) // 2])
+    elif kind == "random-bytes":
+        target.write_bytes(np.random.default_rng(0).bytes(4096))
+    elif kind == "empty":
+        target.write_bytes(b"")
+    elif kind == "foreign-torch-file":
+        torch.save({"weights": torch.zeros(3)}, target)
+    elif kind == "raw-pickle-runs-code":
+        target.write_bytes(pickle.dumps(_RunsCode(marker), protocol=2))
+    elif kind == "torch-file-runs-code":
+        torch.save({"format": FORMAT, "agent": _RunsCode(marker)}, target)
+    else:
+        raise AssertionError(kind)
+
+
+BAD_KINDS = ("truncated", "random-bytes", "empty", "foreign-torch-file",
+             "raw-pickle-runs-code", "torch-file-runs-code")
+
+
+@pytest.mark.parametrize("kind", ["raw-pickle-runs-code", "torch-file-runs-code"])
+def test_the_code_payload_is_live(kind: str, run_dir: Path, tmp_path: Path) -> None:
+    """The attacks below are real: loaded unsafely (weights_only=False), they do run."""
+    marker = tmp_path / "ran"
+    _bad_checkpoint(kind, run_dir / "checkpoint.pt", tmp_path / "evil.pt", marker)
+    if kind == "raw-pickle-runs-code":
+        pickle.loads((tmp_path / "evil.pt").read_bytes())
+    else:
+        torch.load(tmp_path / "evil.pt", weights_only=False)
+    assert marker.exists()
+
+
+@pytest.mark.parametrize("kind", BAD_KINDS)
+def test_unusable_checkpoints_exit_2(kind: str, run_dir: Path, tmp_path: Path,
+                                     capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    shutil.copy(run_dir / "config.yaml", bad / "config.yaml")
+    marker = tmp_path / "pwned"
+    _bad_checkpoint(kind, run_dir / "checkpoint.pt", bad / "checkpoint.pt", marker)
+    assert run_eval("--checkpoint", str(bad), "--episodes", "1") == 2
+    err = capsys.readouterr().err
+    assert "evaluate: cannot load the policy" in err and str(bad / "checkpoint.pt") in err
+    assert not marker.exists(), "loading a checkpoint ran code"
+    with pytest.raises(CheckpointError):
+        load_policy(bad)
+    assert not marker.exists()
+
+
+def test_missing_checkpoint_or_config_exit_2(run_dir: Path, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    assert run_eval("--checkpoint", str(tmp_path / "nowhere")) == 2
+    assert "no checkpoint at" in capsys.readouterr().err
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    shutil.copy(run_dir / "checkpoint.pt", lone / "checkpoint.pt")
+    assert run_eval("--checkpoint", str(lone)) == 2
+    assert "config.yaml" in capsys.readouterr().err
+    (lone / "config.yaml").write_text("task: {encoding: [oops]}\n")
+    assert run_eval("--checkpoint", str(lone)) == 2
+    assert "task.encoding" in capsys.readouterr().err
+
+
+def test_a_network_of_another_task_is_refused(run_dir: Path, tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    other = tmp_path / "other"
+    other.mkdir()
+    shutil.copy(run_dir / "checkpoint.pt", other / "checkpoint.pt")
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    config["task"]["encoding"] = "quat"  # one more goal and state dimension
+    (other / "config.yaml").write_text(yaml.safe_dump(config))
+    with pytest.raises(PolicyError, match="obs_dim"):
+        load_policy(other)
+    assert run_eval("--checkpoint", str(other)) == 2
+    assert "another task config" in capsys.readouterr().err
+    config["task"]["encoding"] = "rpy"
+    config["ddpg"]["hidden"] = [64, 64]
+    (other / "config.yaml").write_text(yaml.safe_dump(config))
+    with pytest.raises(PolicyError, match="hidden"):
+        load_policy(other)
+
+
+@pytest.mark.parametrize("args", [
+    ("--epsilon", "0"), ("--epsilon", "-0.05"), ("--epsilon", "nan"),
+    ("--ladder", "0.02,0"), ("--ladder", "0.02,abc"), ("--episodes", "0"),
+    ("--position-noise-std", "-1"), ("--seed", "-1"),
+])
+def test_bad_arguments_exit_2(args: tuple[str, ...], run_dir: Path,
+                              capsys: pytest.CaptureFixture[str]) -> None:
+    assert run_eval("--checkpoint", str(run_dir), *args) == 2
+    assert capsys.readouterr().err.startswith("evaluate: ")
+
+
+def test_help_explains_the_options(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        run_eval("--help")
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for flag in ("--checkpoint", "--episodes", "--epsilon", "--ladder", "--arm-mode",
+                 "--position-noise-std", "--seed", "--json", "e_m"):
+        assert flag in text
