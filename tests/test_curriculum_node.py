@@ -162,7 +162,7 @@ def test_publishes_epsilon_per_epoch_latched(client: Client, node_processes) -> 
     ("override", "name"),
     [
         ("e0:=-1.0", "e0"),
-        ("e0:=1", "e0"),  # an integer where a double is declared
+        ("e0:=fast", "e0"),  # a string where a number is declared
         ("em:=0.5", "em"),  # above e0
         ("kind:=cubic", "kind"),
         ("decay_epochs:=0", "decay_epochs"),

@@ -9,13 +9,16 @@ from typing import Any
 
 from pccl_agent.config import ExperimentConfig
 from pccl_agent.trainer import ScheduleEpsilon, Trainer, seeds_for
-from pccl_sim_bridge.simulator import SimConfig
 
 logger = logging.getLogger(__name__)
 
 
-def sim_config_for(config: ExperimentConfig) -> SimConfig:
-    """The simulator both transports run for this config (same mode, same seed)."""
+def sim_config_for(config: ExperimentConfig):
+    """The simulator both transports run for this config (same mode, same seed).
+
+    Imported here, not at module level: over ROS the agent process never loads MuJoCo."""
+    from pccl_sim_bridge.simulator import SimConfig
+
     return SimConfig(mode=config.train.arm_mode, seed=seeds_for(config.train.seed)["sim"])
 
 
@@ -43,7 +46,7 @@ class TrainingSession:
             from pccl_agent.ros_interface import AgentRosInterface
 
             if cfg.train.spawn_nodes:
-                self._graph = NodeGraph(cfg, self.run_dir, sim_config_for(cfg).seed)
+                self._graph = NodeGraph(cfg, self.run_dir, seeds_for(cfg.train.seed)["sim"])
                 self._graph.start()
             self._ros = AgentRosInterface(cfg.train.namespace, cfg.train.arm_timeout_s,
                                           cfg.train.curriculum_timeout_s)

@@ -61,7 +61,10 @@ def declare_config(node: Node, config_cls: type[T], skip: tuple[str, ...] = ()) 
         default = getattr(defaults, field.name)
         if not isinstance(default, (bool, int, float, str, tuple)):
             continue  # arrays and nested objects are not parameters
-        descriptor = ParameterDescriptor(description=docs.get(field.name, ""))
+        # dynamic_typing: "-p control_period:=1" (an int) is coerced below instead of
+        # being refused by rclpy with a type-mismatch traceback.
+        descriptor = ParameterDescriptor(description=docs.get(field.name, ""),
+                                         dynamic_typing=True)
         try:
             raw = node.declare_parameter(field.name, _ros_value(default), descriptor).value
         except Exception as exc:  # rclpy raises several types for a bad override
@@ -82,7 +85,7 @@ def _coerce(name: str, raw: Any, hint: Any) -> Any:
     try:
         if origin is tuple:
             return tuple(float(v) for v in raw)
-        if hint is float:
+        if hint is float and isinstance(raw, (int, float)) and not isinstance(raw, bool):
             return float(raw)
         if hint is int and not isinstance(raw, bool):
             return int(raw)

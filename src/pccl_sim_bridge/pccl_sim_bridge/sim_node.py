@@ -16,6 +16,7 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -46,9 +47,12 @@ class SimArmNode(Node):
     def __init__(self, namespace: str = "") -> None:
         super().__init__("sim_node", namespace=namespace)
         self.config: SimConfig = declare_config(self, SimConfig, skip=("urdf_path",))
-        idle_hz = self.declare_parameter("idle_publish_hz", 10.0).value
-        if not (isinstance(idle_hz, float) and idle_hz >= 0.0):
-            raise InvalidParameterError(f"parameter 'idle_publish_hz' must be >= 0, got {idle_hz}")
+        idle_hz = self.declare_parameter(
+            "idle_publish_hz", 10.0, ParameterDescriptor(dynamic_typing=True)).value
+        if isinstance(idle_hz, bool) or not isinstance(idle_hz, (int, float)) or idle_hz < 0:
+            raise InvalidParameterError(
+                f"parameter 'idle_publish_hz' must be a number >= 0, got {idle_hz!r}")
+        idle_hz = float(idle_hz)
         self.sim = UR5eSim(self.config)
         self.kinematics = UR5eKinematics()
         self._last_stamp_ns = -1  # newest accepted command

@@ -37,9 +37,9 @@ class SimConfig:
 
     mode: str = "dynamic"
     """'dynamic' (servos, gravity, settling) or 'kinematic' (ideal tracking)."""
-    control_period: float = 0.5
-    """Most simulated seconds one step may take (s). Must cover a full pi/6 ramp at the
-    velocity limit (1/6 s) plus settling."""
+    control_period: float = 0.6
+    """Most simulated seconds one step may take (s). Must cover a full pi/6 move within the
+    velocity and acceleration limits (0.35 s at the defaults) plus settling."""
     timestep: float = 0.002
     """Physics substep (s)."""
     substeps_per_check: int = 5
@@ -56,8 +56,10 @@ class SimConfig:
     """Rotor inertia reflected at each joint (kg m^2), as in common UR5e models."""
     initial_pose: tuple[float, ...] = tuple(PAPER_INITIAL_POSE.tolist())
     """Joint angles (rad) that reset() returns to: the paper's start pose by default."""
-    max_acceleration: float = 40.0
-    """Joint acceleration bound (rad/s^2) used to time each move."""
+    max_acceleration: float = 25.0
+    """Joint acceleration bound (rad/s^2) used to time each move. Measured: at 40 the
+    shoulder torque saturates (150 Nm) on full pi/6 steps and the arm then catches up at
+    up to 1.08x the velocity limit; at 25 the peak stays at 0.73x (2.3 rad/s)."""
     max_step: float = MAX_STEP_RAD
     """Largest joint change per step (rad); bigger increments are clamped to it."""
     position_noise_std: float = 0.0
@@ -76,11 +78,13 @@ class SimConfig:
             raise ValueError(f"timestep must be > 0, got {self.timestep}")
         if not (0 < self.max_step <= MAX_STEP_RAD + 1e-12):
             raise ValueError(f"max_step must be in (0, pi/6], got {self.max_step}")
-        min_period = self.max_step / float(np.min(MAX_JOINT_VELOCITY))
+        if not (math.isfinite(self.max_acceleration) and self.max_acceleration > 0):
+            raise ValueError(f"max_acceleration must be > 0, got {self.max_acceleration}")
+        min_period = move_duration(np.full(NUM_JOINTS, self.max_step), self.max_acceleration)
         if not (math.isfinite(self.control_period) and self.control_period >= min_period):
             raise ValueError(
-                f"control_period must be >= {min_period:.4f} s (max_step at the joint velocity "
-                f"limit), got {self.control_period}")
+                f"control_period must be >= {min_period:.4f} s (a full max_step move within "
+                f"the velocity and acceleration limits), got {self.control_period}")
         if self.substeps_per_check < 1:
             raise ValueError(f"substeps_per_check must be >= 1, got {self.substeps_per_check}")
         if not (self.settle_position_tol > 0 and self.settle_velocity_tol > 0):
@@ -113,16 +117,16 @@ class StepReport:
 
 
 def clamp_setpoint(setpoint: np.ndarray, increment: np.ndarray, max_step: float,
-                   limits: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+                   limits: np.ndarray) -> tuple[np.ndarray, bool, bool]:  # hot path
     """New setpoint from ``increment`` (6,): cut to +-max_step, then into ``limits`` (6, 2).
 
     Returns (setpoint, step_clamped, limit_clamped). Limits clamp, never wrap: an elbow at
     3.1 asked for +0.2 stops at pi, it does not jump to -pi.
     """
-    cut = np.clip(increment, -max_step, max_step)
+    cut = np.minimum(np.maximum(increment, -max_step), max_step)
     raw = setpoint + cut
-    clamped = np.clip(raw, limits[:, 0], limits[:, 1])
-    return clamped, bool(np.any(cut != increment)), bool(np.any(clamped != raw))
+    clamped = np.minimum(np.maximum(raw, limits[:, 0]), limits[:, 1])
+    return clamped, bool((cut != increment).any()), bool((clamped != raw).any())
 
 
 class UR5eSim:
@@ -167,7 +171,9 @@ class UR5eSim:
         increment = validate_joint_vector(increment, "joint increment")
         setpoint, step_clamped, limit_clamped = clamp_setpoint(
             self.setpoint, increment, self.config.max_step, self.config.limits)
-        start = self.setpoint
+        # Dynamic moves start from where the joints are, not from the last setpoint: a step
+        # cut short by the control period must not be followed by a jump in the reference.
+        start = self.data.qpos[:NUM_JOINTS].copy()
         self.setpoint = setpoint
         if self.config.mode == "kinematic":
             self.data.qpos[:] = setpoint

@@ -1,0 +1,193 @@
+"""Core is ROS-free, and the agent side is MuJoCo-free: proven by importing with them blocked.
+
+Each check runs in a fresh interpreter (``sys.executable -c``) whose ``sys.meta_path`` starts
+with a finder that refuses the blocked packages. The finder also records every attempt, so a
+``try: import rclpy / except ImportError`` inside a core module is caught as well.
+
+Every module of the four packages is classified below; a new module fails
+``test_every_module_is_classified`` until someone puts it in one of the lists. Modules the
+design promises but nobody has written yet go in PLANNED_CORE_MODULES (checked to be absent,
+so the list cannot silently go stale).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).parents[1] / "src"
+PACKAGES = ("pccl_msgs_py", "pccl_sim_bridge", "pccl_curriculum", "pccl_agent")
+
+ROS_PACKAGES = (
+    "rclpy", "rcl_interfaces", "rosidl_runtime_py", "rosidl_parser", "rpyutils",
+    "builtin_interfaces", "std_msgs", "std_srvs", "sensor_msgs", "geometry_msgs",
+    "diagnostic_msgs", "trajectory_msgs", "action_msgs", "unique_identifier_msgs",
+    "rosgraph_msgs", "ament_index_python",
+)
+"""Blocked for the ROS-free cores: rclpy and every ROS message/runtime package."""
+
+MUJOCO_FREE_MODULES = (
+    "pccl_msgs_py",
+    "pccl_msgs_py.contract",
+    "pccl_msgs_py.arm",
+    "pccl_sim_bridge",
+    "pccl_sim_bridge.description",
+    "pccl_sim_bridge.kinematics",
+    "pccl_sim_bridge.goal_sampler",
+    "pccl_curriculum",
+    "pccl_curriculum.schedules",
+    "pccl_agent",
+    "pccl_agent.ddpg",
+    "pccl_agent.networks",
+    "pccl_agent.normalizer",
+    "pccl_agent.replay_buffer",
+    "pccl_agent.rotations",
+    "pccl_agent.task",
+    "pccl_agent.config",
+    "pccl_agent.checkpoint",
+    "pccl_agent.trainer",
+    "pccl_agent.rollout",
+    "pccl_agent.policy",
+)
+"""Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
+
+SIMULATOR_MODULES = (
+    "pccl_sim_bridge.simulator",
+    "pccl_sim_bridge.inproc_arm",
+    "pccl_agent.gym_env",
+)
+"""Need MuJoCo (the in-process simulator), but not ROS."""
+
+ROS_FREE_CORES = MUJOCO_FREE_MODULES + SIMULATOR_MODULES
+
+ROS_ADAPTERS = (
+    "pccl_msgs_py.conversions",
+    "pccl_msgs_py.qos",
+    "pccl_msgs_py.spinning",
+    "pccl_msgs_py.params",
+    "pccl_sim_bridge.sim_node",
+    "pccl_curriculum.curriculum_node",
+    "pccl_agent.ros_interface",
+)
+"""Thin layers over rclpy: allowed (and expected) to import ROS."""
+
+WIRING_MODULES = (
+    "pccl_agent.evaluate",
+    "pccl_agent.graph",
+    "pccl_agent.session",
+    "pccl_agent.train",
+)
+"""Entry points that wire cores and adapters together: not checked here."""
+
+PLANNED_CORE_MODULES: tuple[str, ...] = ()
+"""ROS-free cores the design promises that do not exist yet. Move a module from here to
+ROS_FREE_CORES (and MUJOCO_FREE_MODULES where it applies) once it is written."""
+
+_PROBE = r"""
+import importlib, importlib.abc, json, sys, traceback
+
+blocked_roots = set(json.loads(sys.argv[1]))
+modules = json.loads(sys.argv[2])
+attempts = []
+
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in blocked_roots:
+            attempts.append(name)
+            raise ImportError(f"{name} is blocked in this test")
+        return None
+
+already = sorted(m for m in sys.modules if m.split(".")[0] in blocked_roots)
+sys.meta_path.insert(0, Block())
+results = {}
+for module in modules:
+    before = len(attempts)
+    try:
+        importlib.import_module(module)
+        error = None
+    except BaseException:
+        error = traceback.format_exc(limit=20)
+    results[module] = {"error": error, "attempts": sorted(set(attempts[before:]))}
+leaked = sorted(m for m in sys.modules if m.split(".")[0] in blocked_roots)
+print(json.dumps({"already": already, "results": results, "leaked": leaked}))
+"""
+
+
+def probe(blocked: tuple[str, ...], modules: tuple[str, ...]) -> dict:
+    """Import ``modules`` in a fresh interpreter with ``blocked`` packages refused."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _PROBE, json.dumps(list(blocked)), json.dumps(list(modules))],
+        capture_output=True, text=True, timeout=240, check=False,
+    )
+    assert proc.returncode == 0, f"probe crashed (rc {proc.returncode}):\n{proc.stderr}"
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def assert_clean(report: dict, blocked_what: str) -> None:
+    assert report["already"] == [], f"{blocked_what} loaded at interpreter start"
+    problems = []
+    for module, result in report["results"].items():
+        if result["error"] or result["attempts"]:
+            problems.append(f"--- {module}: tried to import {result['attempts']}\n"
+                            f"{result['error'] or '(import succeeded: ImportError swallowed)'}")
+    assert not problems, f"modules that need {blocked_what}:\n" + "\n".join(problems)
+    assert report["leaked"] == []
+
+
+def test_ros_free_cores_import_without_ros() -> None:
+    assert_clean(probe(ROS_PACKAGES, ROS_FREE_CORES), "ROS")
+
+
+def test_kinematics_goals_and_learner_import_without_mujoco() -> None:
+    assert_clean(probe((*ROS_PACKAGES, "mujoco"), MUJOCO_FREE_MODULES), "MuJoCo or ROS")
+
+
+def test_the_probe_catches_a_ros_import() -> None:
+    """The blocker itself works: an adapter that needs rclpy is reported."""
+    report = probe(ROS_PACKAGES, ("pccl_msgs_py.qos", "pccl_msgs_py.contract"))
+    assert report["results"]["pccl_msgs_py.qos"]["error"] is not None
+    assert "rclpy" in report["results"]["pccl_msgs_py.qos"]["attempts"]
+    assert report["results"]["pccl_msgs_py.contract"]["error"] is None
+    report = probe(("mujoco",), ("pccl_sim_bridge.simulator",))
+    assert "mujoco" in report["results"]["pccl_sim_bridge.simulator"]["attempts"]
+
+
+def _modules_on_disk() -> set[str]:
+    found = set()
+    for package in PACKAGES:
+        root = SRC / package / package
+        for path in root.rglob("*.py"):
+            rel = path.relative_to(root.parent).with_suffix("")
+            parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+            found.add(".".join(parts))
+    return found
+
+
+def test_every_module_is_classified() -> None:
+    classified = set(ROS_FREE_CORES) | set(ROS_ADAPTERS) | set(WIRING_MODULES)
+    unclassified = sorted(_modules_on_disk() - classified)
+    assert not unclassified, (
+        f"new modules {unclassified}: add each to ROS_FREE_CORES (and MUJOCO_FREE_MODULES if "
+        "it needs no MuJoCo), ROS_ADAPTERS or WIRING_MODULES in tests/test_core_imports.py")
+    gone = sorted(classified - _modules_on_disk())
+    assert not gone, f"listed modules that no longer exist: {gone}"
+
+
+def test_lists_do_not_overlap() -> None:
+    lists = [ROS_FREE_CORES, ROS_ADAPTERS, WIRING_MODULES, PLANNED_CORE_MODULES]
+    flat = [m for lst in lists for m in lst]
+    assert len(flat) == len(set(flat))
+    assert set(SIMULATOR_MODULES).isdisjoint(MUJOCO_FREE_MODULES)
+
+
+@pytest.mark.parametrize("module", PLANNED_CORE_MODULES or ["(none planned)"])
+def test_planned_modules_are_not_written_yet(module: str) -> None:
+    if module == "(none planned)":
+        return
+    assert importlib.util.find_spec(module) is None, (
+        f"{module} exists now: move it from PLANNED_CORE_MODULES to ROS_FREE_CORES")
