@@ -1,0 +1,182 @@
+"""The reach task's math: distances, success, rewards, encodings and the wrist coupling."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pccl_agent.rotations import geodesic_angle, quat_to_rpy, rpy_to_quat
+from pccl_agent.task import ReachTask, TaskConfig
+from pccl_msgs_py.arm import ArmState
+from pccl_msgs_py.contract import MAX_STEP_RAD, PAPER_INITIAL_POSE
+from pccl_sim_bridge.goal_sampler import paper_wrist_1
+from pccl_sim_bridge.kinematics import UR5eKinematics
+
+IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def pose7(position, quat=IDENTITY) -> np.ndarray:
+    return np.concatenate([np.asarray(position, float), np.asarray(quat, float)])
+
+
+def quat_about_z(angle: float) -> np.ndarray:
+    return np.array([0.0, 0.0, math.sin(angle / 2), math.cos(angle / 2)])
+
+
+def random_quats(rng: np.random.Generator, n: int) -> np.ndarray:
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+# -- distances and success -----------------------------------------------------------------
+def test_distances_are_euclidean_and_geodesic() -> None:
+    task = ReachTask()
+    d_pos, d_orient = task.distances(pose7([0.3, 0.4, 0.0]), pose7([0, 0, 0], quat_about_z(0.2)))
+    assert d_pos == pytest.approx(0.5, abs=1e-15)
+    assert d_orient == pytest.approx(0.2, abs=1e-12)
+
+
+def test_geodesic_matches_pinocchio_log3() -> None:
+    rng = np.random.default_rng(0)
+    q1, q2 = random_quats(rng, 200), random_quats(rng, 200)
+    for a, b, angle in zip(q1, q2, geodesic_angle(q1, q2), strict=True):
+        ra = pin.Quaternion(a[3], *a[:3]).toRotationMatrix()
+        rb = pin.Quaternion(b[3], *b[:3]).toRotationMatrix()
+        assert angle == pytest.approx(np.linalg.norm(pin.log3(ra.T @ rb)), abs=1e-9)
+    assert np.all(geodesic_angle(q1, q1) == 0.0)
+    assert np.all(geodesic_angle(q1, -q1) == 0.0)  # q and -q are one rotation
+
+
+def test_euler_distance_is_the_wrapped_rpy_difference() -> None:
+    task = ReachTask(TaskConfig(orientation_distance="euler"))
+    a = pose7([0, 0, 0], rpy_to_quat(np.array([3.1, 0.0, 0.0])))
+    b = pose7([0, 0, 0], rpy_to_quat(np.array([-3.1, 0.0, 0.0])))
+    _, d_orient = task.distances(a, b)
+    assert d_orient == pytest.approx(2 * math.pi - 6.2, abs=1e-9)  # wrapped, not 6.2
+
+
+def test_success_needs_both_distances_within_epsilon_inclusive() -> None:
+    task = ReachTask()
+    goal = pose7([0, 0, 0])
+    _, ok = task.compute_reward(pose7([0.05, 0, 0]), goal, 0.05)
+    assert bool(ok)  # <= epsilon is a success (the paper: eps >= dist)
+    _, ok = task.compute_reward(pose7([0.01, 0, 0], quat_about_z(0.06)), goal, 0.05)
+    assert not bool(ok)  # position fine, orientation not
+    _, ok = task.compute_reward(pose7([0.06, 0, 0], quat_about_z(0.01)), goal, 0.05)
+    assert not bool(ok)
+
+
+# -- rewards -------------------------------------------------------------------------------
+def test_dense_reward_is_one_or_the_weighted_distance() -> None:
+    task = ReachTask(TaskConfig(reward="dense"))
+    reward, ok = task.compute_reward(pose7([0.3, 0, 0], quat_about_z(0.1)), pose7([0, 0, 0]),
+                                     0.05)
+    assert not bool(ok)
+    assert float(reward) == pytest.approx(-(0.5 * 0.3 + 0.5 * 0.1), abs=1e-12)
+    reward, _ = task.compute_reward(pose7([0.01, 0, 0]), pose7([0, 0, 0]), 0.05)
+    assert float(reward) == 1.0
+
+
+def test_sparse_reward_is_one_or_the_energy_penalty() -> None:
+    task = ReachTask(TaskConfig(reward="sparse"))
+    reward, _ = task.compute_reward(pose7([0.3, 0, 0]), pose7([0, 0, 0]), 0.05)
+    assert float(reward) == -0.02
+    reward, _ = task.compute_reward(pose7([0.01, 0, 0]), pose7([0, 0, 0]), 0.05)
+    assert float(reward) == 1.0
+
+
+@pytest.mark.parametrize("reward", ["dense", "sparse"])
+@pytest.mark.parametrize("distance", ["geodesic", "euler"])
+def test_vectorized_reward_equals_the_per_step_reward(reward: str, distance: str) -> None:
+    """Replay relabelling uses the batch path; rollouts the scalar one: they must agree."""
+    task = ReachTask(TaskConfig(reward=reward, orientation_distance=distance))
+    rng = np.random.default_rng(1)
+    n = 300
+    achieved = np.concatenate([rng.uniform(-0.1, 0.1, (n, 3)), random_quats(rng, n)], 1)
+    desired = achieved.copy()
+    desired[:, :3] += rng.normal(0, 0.03, (n, 3))
+    desired[:, 3:] = random_quats(rng, n) * 0.02 + achieved[:, 3:]
+    desired[:, 3:] /= np.linalg.norm(desired[:, 3:], axis=1, keepdims=True)
+    eps = rng.uniform(0.01, 0.15, n)
+    batch_r, batch_ok = task.compute_reward(achieved, desired, eps)
+    assert batch_r.shape == (n,) and batch_ok.any() and not batch_ok.all()
+    for i in range(n):
+        r, ok = task.compute_reward(achieved[i], desired[i], eps[i])
+        assert float(r) == pytest.approx(float(batch_r[i]), abs=1e-12)
+        assert bool(ok) == bool(batch_ok[i])
+
+
+# -- encodings -----------------------------------------------------------------------------
+def test_rpy_convention_matches_pinocchio() -> None:
+    rng = np.random.default_rng(2)
+    for q in random_quats(rng, 200):
+        rotation = pin.Quaternion(q[3], *q[:3]).toRotationMatrix()
+        np.testing.assert_allclose(quat_to_rpy(q), pin.rpy.matrixToRpy(rotation), atol=1e-9)
+
+
+@pytest.mark.parametrize("encoding", ["rpy", "quat"])
+def test_encode_decode_round_trip_incl_gimbal_lock(encoding: str) -> None:
+    task = ReachTask(TaskConfig(encoding=encoding))
+    kin = UR5eKinematics()
+    rng = np.random.default_rng(3)
+    qs = [PAPER_INITIAL_POSE, *rng.uniform(-math.pi, math.pi, (100, 6))]
+    for q in qs:  # the paper's start pose has pitch = pi/2 exactly
+        pose = kin.fk(q)
+        p7 = pose7(pose.position, pose.quat_xyzw)
+        vec = task.encode_pose(p7)
+        assert vec.shape == (task.goal_dim,)
+        back = task.decode_pose(vec)
+        assert geodesic_angle(back[3:], p7[3:]) < 1e-9
+        np.testing.assert_array_equal(back[:3], p7[:3])
+
+
+def test_observation_is_state_goal_epsilon() -> None:
+    task = ReachTask()
+    assert (task.state_dim, task.goal_dim, task.obs_dim) == (12, 6, 19)
+    state = ArmState(np.arange(6.0), np.array([1.0, 2.0, 3.0]), IDENTITY, 1)
+    state_vec = task.state_vector(state)
+    np.testing.assert_array_equal(state_vec[:3], [1, 2, 3])
+    np.testing.assert_array_equal(state_vec[6:], np.arange(6.0))
+    obs = task.observation(state_vec, np.full(6, 7.0), 0.05)
+    assert obs.shape == (19,) and obs[-1] == 0.05
+    np.testing.assert_array_equal(obs[12:18], np.full(6, 7.0))
+
+
+# -- actions and the wrist coupling ----------------------------------------------------------
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-5, 5, allow_nan=False), min_size=6, max_size=6),
+       st.lists(st.floats(-3.0, 3.0, allow_nan=False), min_size=6, max_size=6),
+       st.booleans())
+def test_increments_never_exceed_one_step(action, joints, coupled) -> None:
+    task = ReachTask(TaskConfig(wrist_coupling=coupled))
+    increment = task.action_to_increment(np.array(action), np.array(joints))
+    assert np.all(np.abs(increment) <= MAX_STEP_RAD + 1e-12)
+    if not coupled:
+        np.testing.assert_allclose(increment, np.clip(action, -1, 1) * MAX_STEP_RAD)
+
+
+def test_coupling_sets_wrist_1_from_shoulder_lift_and_elbow() -> None:
+    task = ReachTask()
+    q = np.array(PAPER_INITIAL_POSE)
+    action = np.array([0.2, 0.3, -0.1, 0.9, 0.0, 0.0])  # the 4th value is ignored
+    increment = task.action_to_increment(action, q)
+    target = q + increment
+    assert target[3] == pytest.approx(paper_wrist_1(target[1], target[2]), abs=1e-12)
+    assert target[3] == pytest.approx(-target[1] - target[2], abs=1e-12)  # 'otherwise' branch
+    np.testing.assert_allclose(increment[[0, 1, 2, 4, 5]],
+                               action[[0, 1, 2, 4, 5]] * MAX_STEP_RAD)
+
+
+def test_invalid_task_config_names_the_field() -> None:
+    for kwargs, name in (({"reward": "shaped"}, "reward"),
+                         ({"encoding": "euler"}, "encoding"),
+                         ({"position_weight": 0.7}, "position_weight"),
+                         ({"max_steps": 0}, "max_steps"),
+                         ({"action_scale": 1.0}, "action_scale")):
+        with pytest.raises(ValueError, match=name):
+            ReachTask(TaskConfig(**kwargs))
