@@ -44,7 +44,7 @@ def configs(draw: st.DrawFn, kinds: tuple[str, ...] = KINDS) -> ScheduleConfig:
 
 
 def test_defaults_are_the_papers_dense_setup() -> None:
-    c = ScheduleConfig()
+    c = ScheduleConfig(em=0.02)
     assert (c.kind, c.e0, c.decay_epochs, c.alpha) == ("power", 0.15, 1000, 0.8)
     assert c.validate() is c
 
@@ -62,7 +62,7 @@ def test_defaults_are_the_papers_dense_setup() -> None:
     ],
 )
 def test_power_matches_the_paper_dense(epoch: int, expected: float) -> None:
-    assert epsilon_at(ScheduleConfig(), epoch) == pytest.approx(expected, abs=1e-9)
+    assert epsilon_at(ScheduleConfig(em=0.02), epoch) == pytest.approx(expected, abs=1e-9)
 
 
 def test_power_hand_values_are_right() -> None:
@@ -73,7 +73,7 @@ def test_power_hand_values_are_right() -> None:
 
 
 def test_power_matches_the_paper_sparse() -> None:
-    sparse = ScheduleConfig(e0=0.25, decay_epochs=2500)
+    sparse = ScheduleConfig(e0=0.25, em=0.02, decay_epochs=2500)
     assert epsilon_at(sparse, 0) == 0.25
     assert epsilon_at(sparse, 1250) == pytest.approx(0.02 + 0.5743491775 * 0.23, abs=1e-9)
     assert epsilon_at(sparse, 2500) == 0.02
@@ -83,7 +83,7 @@ def test_linear_is_power_with_alpha_one_whatever_alpha_says() -> None:
     k = np.arange(0, 1200)
     linear = epsilon_curve(ScheduleConfig(kind="linear", alpha=3.0), k)
     np.testing.assert_array_equal(linear, epsilon_curve(ScheduleConfig(alpha=1.0), k))
-    assert linear[250] == pytest.approx(0.02 + 0.75 * 0.13)
+    assert linear[250] == pytest.approx(0.05 + 0.75 * 0.10)
 
 
 @pytest.mark.parametrize("alpha", [0.3, 0.8, 0.99])
@@ -104,7 +104,7 @@ def test_alpha_above_one_decays_faster_than_linear(alpha: float) -> None:
 
 
 def test_exponential_leaves_one_percent_of_the_gap_before_s() -> None:
-    c = ScheduleConfig(kind="exponential")
+    c = ScheduleConfig(kind="exponential", em=0.02)
     gap = 0.15 - 0.02
     assert epsilon_at(c, 500) == pytest.approx(0.02 + 0.1 * gap)  # half way: sqrt(1 %)
     assert (epsilon_at(c, 999) - 0.02) / gap == pytest.approx(0.01 ** (999 / 1000))
@@ -112,7 +112,7 @@ def test_exponential_leaves_one_percent_of_the_gap_before_s() -> None:
 
 
 def test_step_has_equal_drops_and_reaches_em_at_s() -> None:
-    c = ScheduleConfig(kind="step", decay_epochs=10, steps=5)
+    c = ScheduleConfig(kind="step", em=0.02, decay_epochs=10, steps=5)
     got = epsilon_curve(c, np.arange(12))
     want = [0.15, 0.15, 0.124, 0.124, 0.098, 0.098, 0.072, 0.072, 0.046, 0.046, 0.02, 0.02]
     np.testing.assert_allclose(got, want, atol=1e-12)
@@ -126,7 +126,7 @@ def test_step_has_at_most_steps_plateaus_before_s(c: ScheduleConfig) -> None:
 
 
 def test_constant_is_the_fixed_precision_baseline() -> None:
-    c = ScheduleConfig(kind="constant")
+    c = ScheduleConfig(kind="constant", em=0.02)
     assert np.all(epsilon_curve(c, np.arange(0, 3000, 7)) == 0.02)
 
 
@@ -156,7 +156,7 @@ def test_epsilon_at_agrees_with_the_curve(c: ScheduleConfig, k: int) -> None:
 
 
 def test_curve_keeps_shape_and_accepts_integral_floats() -> None:
-    c = ScheduleConfig()
+    c = ScheduleConfig(em=0.02)
     k = np.arange(12).reshape(3, 4)
     assert epsilon_curve(c, k).shape == (3, 4)
     np.testing.assert_array_equal(epsilon_curve(c, k.astype(float)), epsilon_curve(c, k))

@@ -30,7 +30,7 @@ PAPER_CURRICULUM = {
 }
 """The paper's start precision and decay length per reward (alpha = 0.8 for both)."""
 
-DEFAULT_FINAL_PRECISION = 0.05
+DEFAULT_FINAL_PRECISION = ScheduleConfig().em
 """e_m, which the paper does not state: 5 cm / 0.05 rad (2.9 deg), FetchReach's threshold.
 Results are always reported on the ladder 0.01/0.02/0.05/0.10 besides e_m."""
 
@@ -70,6 +70,11 @@ class TrainConfig:
     """How long the agent waits for the curriculum's epsilon of a new epoch."""
     discovery_timeout_s: float = 30.0
     """How long the agent waits at start for the arm and curriculum nodes to appear."""
+    arm_recovery_timeout_s: float = 120.0
+    """When the arm or curriculum goes silent mid-run: how long to wait for it to come back
+    (the broken episode is dropped) before stopping with exit code 3; 0 = stop at once."""
+    max_node_restarts: int = 3
+    """ros transport with spawned nodes: restarts of a crashed sim/curriculum node."""
     spawn_nodes: bool = True
     """ros transport: start sim_node and curriculum_node as child processes; False = attach
     to nodes already running (e.g. a real-arm driver node)."""
@@ -86,6 +91,11 @@ class TrainConfig:
                      "buffer_size", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.arm_recovery_timeout_s < 0 or not math.isfinite(self.arm_recovery_timeout_s):
+            raise ValueError(f"arm_recovery_timeout_s must be >= 0, got "
+                             f"{self.arm_recovery_timeout_s}")
+        if self.max_node_restarts < 0:
+            raise ValueError(f"max_node_restarts must be >= 0, got {self.max_node_restarts}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
         if self.transport not in TRANSPORTS:
@@ -105,8 +115,7 @@ class ExperimentConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
-    curriculum: ScheduleConfig = field(
-        default_factory=lambda: ScheduleConfig(em=DEFAULT_FINAL_PRECISION))
+    curriculum: ScheduleConfig = field(default_factory=ScheduleConfig)
     goals: GoalSamplerConfig = field(default_factory=GoalSamplerConfig)
 
     def validate(self) -> ExperimentConfig:

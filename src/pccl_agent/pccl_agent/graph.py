@@ -53,9 +53,12 @@ def curriculum_node_args(config: ExperimentConfig) -> list[str]:
 class NodeGraph:
     """The sim and curriculum nodes of one run, with their logs in the run folder."""
 
-    def __init__(self, config: ExperimentConfig, run_dir: Path, sim_seed: int) -> None:
+    def __init__(self, config: ExperimentConfig, run_dir: Path, sim_seed: int,
+                 max_restarts: int = 0) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
         self.run_dir = run_dir
+        self.max_restarts = max_restarts
+        self.restarts = 0
         self._specs = [
             ("sim_node", "pccl_sim_bridge.sim_node", sim_node_args(config, sim_seed)),
             ("curriculum_node", "pccl_curriculum.curriculum_node",
@@ -63,13 +66,29 @@ class NodeGraph:
         ]
 
     def start(self) -> None:
-        for name, module, args in self._specs:
-            log = (self.run_dir / f"{name}.log").open("a")
+        self.procs = [(name, self._spawn(name, module, args))
+                      for name, module, args in self._specs]
+
+    def _spawn(self, name: str, module: str, args: list[str]) -> subprocess.Popen:
+        with (self.run_dir / f"{name}.log").open("a") as log:
             # sys.executable: the ROS wheels' bootstrap only sets up this interpreter.
             proc = subprocess.Popen([sys.executable, "-m", module, *args], stdout=log,
                                     stderr=subprocess.STDOUT, env=os.environ.copy())
-            self.procs.append((name, proc))
-            logger.info("started %s (pid %d), log %s", name, proc.pid, log.name)
+        logger.info("started %s (pid %d), log %s", name, proc.pid, log.name)
+        return proc
+
+    def restart_dead(self) -> None:
+        """Restart any child that exited; past ``max_restarts`` raise as check_alive does."""
+        for i, (name, proc) in enumerate(self.procs):
+            if proc.poll() is None:
+                continue
+            if self.restarts >= self.max_restarts:
+                self.check_alive()
+            self.restarts += 1
+            logger.warning("%s exited with code %s; restart %d of %d", name, proc.returncode,
+                           self.restarts, self.max_restarts)
+            _, module, args = self._specs[i]
+            self.procs[i] = (name, self._spawn(name, module, args))
 
     def check_alive(self) -> None:
         """Raise naming any node that exited, with the tail of its log."""

@@ -7,6 +7,7 @@ is bounded and a timeout names the silent topic or service.
 
 from __future__ import annotations
 
+import logging
 import time
 
 import numpy as np
@@ -30,6 +31,8 @@ from pccl_msgs_py.conversions import (
 from pccl_msgs_py.qos import LATCHED_QOS, LOCKSTEP_QOS, STATUS_QOS
 from pccl_msgs_py.spinning import make_executor, spin_until
 
+logger = logging.getLogger(__name__)
+
 DISCOVERY_TIMEOUT_S = 30.0
 """How long to wait for the arm and the curriculum to appear on the graph."""
 
@@ -38,14 +41,15 @@ class AgentRosInterface:
     """Owns the agent node; exposes ``arm`` (an Arm) and ``epsilon_source``."""
 
     def __init__(self, namespace: str = "", arm_timeout_s: float = 10.0,
-                 curriculum_timeout_s: float = 10.0, need_curriculum: bool = True) -> None:
+                 curriculum_timeout_s: float = 10.0, need_curriculum: bool = True,
+                 ros_args: list[str] | None = None, recovery_timeout_s: float = 0.0) -> None:
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        rclpy.init(args=["pccl_agent", *(ros_args or [])], context=self.context)
         self.node = rclpy.create_node("pccl_agent", namespace=namespace, context=self.context)
         self.executor = make_executor(self.node, context=self.context)
         self.arm = RosArm(self, arm_timeout_s)
-        self.epsilon_source = RosEpsilonSource(self, curriculum_timeout_s) if need_curriculum \
-            else None
+        self.epsilon_source = (RosEpsilonSource(self, curriculum_timeout_s, recovery_timeout_s)
+                               if need_curriculum else None)
 
     def wait_for_graph(self, timeout_s: float = DISCOVERY_TIMEOUT_S) -> None:
         """Block until the arm (and curriculum) are matched; raise naming what is missing."""
@@ -85,6 +89,7 @@ class RosArm:
         self._refused: dict[int, str] = {}
         self._last_stamp_ns = 0
         self._latest_stamp_ns = -1
+        self.before_retry = None  # callable run before each recovery try
 
     # -- callbacks (keep only what a pending request can still use) -------------------
     def _on_joints(self, msg: JointState) -> None:
@@ -178,6 +183,26 @@ class RosArm:
         position, quat = self._poses[stamp_ns]
         return ArmState(self._joints[stamp_ns], position, quat, stamp_ns)
 
+    def wait_until_ready(self, timeout_s: float) -> None:
+        """Wait for a silent arm to come back: rediscovered AND answering a reset.
+
+        Discovery alone is not proof (a killed node's endpoints linger until their DDS
+        lease expires), so each try ends with a real reset. ``before_retry`` (set by whoever
+        supervises the arm process) runs before every try, e.g. to restart a dead node.
+        """
+        deadline = time.monotonic() + timeout_s
+        last: Exception | None = None
+        while time.monotonic() < deadline:
+            if self.before_retry is not None:
+                self.before_retry()
+            try:
+                self.wait_for_arm(max(0.5, deadline - time.monotonic()))
+                self.reset()
+                return
+            except ArmTimeoutError as exc:
+                last = exc
+        raise ArmTimeoutError(f"arm still silent after waiting {timeout_s:.0f} s: {last}")
+
     def close(self) -> None:
         """The interface owns the node; nothing per-arm to release."""
 
@@ -185,9 +210,12 @@ class RosArm:
 class RosEpsilonSource:
     """Announces each epoch on ``pccl/epoch`` and waits for the curriculum's epsilon."""
 
-    def __init__(self, ros: AgentRosInterface, timeout_s: float) -> None:
+    def __init__(self, ros: AgentRosInterface, timeout_s: float,
+                 recovery_timeout_s: float = 0.0) -> None:
         self.ros = ros
         self.timeout_s = timeout_s
+        self.recovery_timeout_s = recovery_timeout_s
+        self.before_retry = None  # callable run before each recovery try
         self._epoch_pub = ros.node.create_publisher(Int64, contract.EPOCH_TOPIC, LATCHED_QOS)
         ros.node.create_subscription(Float64MultiArray, contract.CURRICULUM_TOPIC,
                                      self._on_curriculum, LATCHED_QOS)
@@ -207,11 +235,29 @@ class RosEpsilonSource:
                                   f"{contract.CURRICULUM_TOPIC}")
 
     def epsilon_for(self, epoch: int) -> float:
+        """Announce ``epoch`` and return the epsilon the curriculum node publishes for it.
+
+        Never a stale value: only a ``[epoch, epsilon]`` pair for this very epoch counts.
+        If the node is silent, wait up to ``recovery_timeout_s`` for it to come back (the
+        epoch topic is latched, so a restarted node answers without a new announcement).
+        """
         self._received.pop(epoch, None)
         self._epoch_pub.publish(Int64(data=int(epoch)))
         if not self.ros.spin_until(lambda: epoch in self._received, self.timeout_s):
-            raise ArmTimeoutError(f"curriculum did not publish epsilon for epoch {epoch} on "
-                                  f"{contract.CURRICULUM_TOPIC} within {self.timeout_s:.1f} s")
+            logger.warning("curriculum silent on %s for epoch %d; waiting up to %.0f s for it",
+                           contract.CURRICULUM_TOPIC, epoch, self.recovery_timeout_s)
+            deadline = time.monotonic() + self.recovery_timeout_s
+            while epoch not in self._received and time.monotonic() < deadline:
+                if self.before_retry is not None:
+                    self.before_retry()
+                self._epoch_pub.publish(Int64(data=int(epoch)))
+                self.ros.spin_until(lambda: epoch in self._received,
+                                    min(self.timeout_s, max(0.1, deadline - time.monotonic())))
+            if epoch not in self._received:
+                raise ArmTimeoutError(
+                    f"curriculum did not publish epsilon for epoch {epoch} on "
+                    f"{contract.CURRICULUM_TOPIC} within "
+                    f"{self.timeout_s + self.recovery_timeout_s:.1f} s")
         epsilon = self._received[epoch]
         if not (np.isfinite(epsilon) and epsilon > 0):
             raise ContractError(f"curriculum sent an invalid epsilon {epsilon} for epoch {epoch}")

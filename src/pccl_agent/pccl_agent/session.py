@@ -25,7 +25,9 @@ def sim_config_for(config: ExperimentConfig):
 class TrainingSession:
     """Builds arm + epsilon source for the configured transport and runs the trainer."""
 
-    def __init__(self, config: ExperimentConfig, run_dir: Path, resume: bool = False) -> None:
+    def __init__(self, config: ExperimentConfig, run_dir: Path, resume: bool = False,
+                 ros_args: list[str] | None = None) -> None:
+        self.ros_args = ros_args or []
         self.config = config
         self.run_dir = Path(run_dir)
         self.resume = resume
@@ -46,11 +48,17 @@ class TrainingSession:
             from pccl_agent.ros_interface import AgentRosInterface
 
             if cfg.train.spawn_nodes:
-                self._graph = NodeGraph(cfg, self.run_dir, seeds_for(cfg.train.seed)["sim"])
+                self._graph = NodeGraph(cfg, self.run_dir, seeds_for(cfg.train.seed)["sim"],
+                                        max_restarts=cfg.train.max_node_restarts)
                 self._graph.start()
             self._ros = AgentRosInterface(cfg.train.namespace, cfg.train.arm_timeout_s,
-                                          cfg.train.curriculum_timeout_s)
+                                          cfg.train.curriculum_timeout_s,
+                                          ros_args=self.ros_args,
+                                          recovery_timeout_s=cfg.train.arm_recovery_timeout_s)
             arm, epsilon_source = self._ros.arm, self._ros.epsilon_source
+            if self._graph is not None:  # a crashed child is restarted while we wait for it
+                arm.before_retry = self._graph.restart_dead
+                epsilon_source.before_retry = self._graph.restart_dead
         self.trainer = Trainer(cfg, arm, epsilon_source, self.run_dir)
         if self.resume:
             self.trainer.restore()
@@ -84,7 +92,7 @@ class TrainingSession:
 
     def _on_epoch(self, row: dict) -> None:
         if self._graph is not None:
-            self._graph.check_alive()
+            self._graph.restart_dead()
         epoch = int(row["epoch"])
         if self._writer is not None:
             w = self._writer

@@ -135,7 +135,11 @@ def default_run_dir(config: ExperimentConfig) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # `ros2 launch` appends "--ros-args ..." (namespace, remaps): those go to rclpy.
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = build_parser().parse_args(argv[:split])
+    ros_args = argv[split:]
     try:
         if args.resume:
             run_dir = Path(args.resume)
@@ -163,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     from pccl_agent.session import TrainingSession  # heavy imports after argument checks
 
     try:
-        with TrainingSession(config, run_dir, resume=bool(args.resume)) as session:
+        with TrainingSession(config, run_dir, resume=bool(args.resume),
+                             ros_args=ros_args) as session:
             result = session.run()
     except ArmTimeoutError as exc:
         print(f"train: {exc}\ntrain: stopped; continue with: train --resume {run_dir}",

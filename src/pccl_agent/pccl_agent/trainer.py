@@ -24,7 +24,7 @@ from pccl_agent.replay_buffer import ReplayBuffer
 from pccl_agent.rollout import EpisodeResult, replay_fields, run_episode
 from pccl_agent.task import ReachTask
 from pccl_curriculum.schedules import epsilon_at
-from pccl_msgs_py.arm import Arm
+from pccl_msgs_py.arm import Arm, ArmTimeoutError
 from pccl_sim_bridge.goal_sampler import Goal, GoalSampler
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
@@ -33,6 +33,8 @@ logger = logging.getLogger(__name__)
 METRIC_COLUMNS = ("epoch", "epsilon", "train_success", "eval_success", "env_steps", "wall_s",
                   "episodes", "critic_loss", "actor_loss", "q_mean", "eval_pos_err",
                   "eval_orient_err")
+MAX_EPISODE_RETRIES = 3
+"""Consecutive silent-arm failures of one episode before the run stops (exit code 3)."""
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluation goals come from seed + this, so they never overlap the training goals' stream."""
 
@@ -89,13 +91,30 @@ class Trainer:
         self.wall_s = 0.0
         self._clock_origin = time.perf_counter()
         self.last_eval: float | None = None
+        self.arm_interruptions = 0  # episodes dropped because the arm went silent
 
     # -- rollouts ----------------------------------------------------------------------
     def run_episode(self, goal: Goal, epsilon: float, explore: bool,
                     collect: bool) -> EpisodeResult:
-        """One episode from the initial pose towards ``goal`` at precision ``epsilon``."""
-        return run_episode(self.task, self.agent, self.arm, goal, epsilon, explore,
-                           self.explore_rng, collect)
+        """One episode from the initial pose towards ``goal`` at precision ``epsilon``.
+
+        If the arm goes silent mid-episode, the episode is dropped (none of its transitions
+        reach the replay buffer), the trainer waits up to ``arm_recovery_timeout_s`` for
+        the arm to answer again, and runs the episode again from the start.
+        """
+        budget = self.config.train.arm_recovery_timeout_s
+        for attempt in range(MAX_EPISODE_RETRIES + 1):
+            try:
+                return run_episode(self.task, self.agent, self.arm, goal, epsilon, explore,
+                                   self.explore_rng, collect)
+            except ArmTimeoutError as exc:
+                if budget <= 0 or attempt == MAX_EPISODE_RETRIES:
+                    raise
+                logger.warning("%s; episode dropped, waiting up to %.0f s for the arm",
+                               exc, budget)
+                self.arm_interruptions += 1
+                self.arm.wait_until_ready(budget)
+        raise AssertionError("unreachable")
 
     def evaluate(self, epsilon: float | None = None) -> dict[str, float]:
         """Greedy policy on the fixed evaluation goals at ``epsilon`` (default e_m)."""

@@ -8,7 +8,7 @@
   ros__parameters:
     kind: power        # power | linear | exponential | step | constant (the fixed-em baseline)
     e0: 0.15           # initial precision (m and rad) at epoch 0
-    em: 0.02           # final precision, reached at decay_epochs and kept after (not in the paper)
+    em: 0.05           # final precision, reached at decay_epochs and kept after (not in the paper)
     decay_epochs: 1000 # the paper's s
     alpha: 0.8         # exponent of the power schedule
     steps: 5           # plateaus above em for kind "step"

@@ -44,15 +44,16 @@ class ScheduleConfig:
     """How epsilon (the success threshold) falls from ``e0`` to ``em`` during training.
 
     Defaults are the paper's dense-reward setup (e0 = 0.15, s = 1000, alpha = 0.8). The
-    paper does not state ``em``; 0.02 is our deliberate choice (2 cm / ~1.1 deg), the
-    precision the task is finally judged at.
+    paper does not state ``em``; 0.05 is our deliberate choice (5 cm / 0.05 rad, FetchReach's
+    success threshold), the precision the task is finally judged at; results are also
+    reported on the ladder 0.01 / 0.02 / 0.05 / 0.10.
     """
 
     kind: str = "power"
     """Schedule shape: power (the paper's), linear, exponential, step or constant."""
     e0: float = 0.15
     """Initial precision (m and rad) at epoch 0; must be > 0 and >= em."""
-    em: float = 0.02
+    em: float = 0.05
     """Final precision (m and rad), reached at epoch decay_epochs and kept after; > 0."""
     decay_epochs: int = 1000
     """Epochs over which epsilon falls from e0 to em (the paper's s); >= 1."""

@@ -34,6 +34,11 @@ class Arm(Protocol):
         """Apply a joint increment (6,) rad; return the state that answers it."""
         ...
 
+    def wait_until_ready(self, timeout_s: float) -> None:
+        """Block until the arm answers again (after it went silent), or raise
+        ArmTimeoutError after ``timeout_s``."""
+        ...
+
     def close(self) -> None:
         """Release what the arm holds (processes, ROS entities)."""
         ...

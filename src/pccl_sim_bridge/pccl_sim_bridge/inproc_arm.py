@@ -39,5 +39,8 @@ class InProcessArm:
         self.last_report = self.sim.step(increment)
         return arm_state(self.last_report, self.kinematics, next(self._stamps))
 
+    def wait_until_ready(self, timeout_s: float) -> None:
+        """An in-process simulator never goes silent."""
+
     def close(self) -> None:
         """Nothing to release in process."""

@@ -1,0 +1,95 @@
+"""Faults survived: nodes killed mid-training come back and the run goes on."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pccl_agent.checkpoint import load_checkpoint
+
+SIM = ("pccl_sim_bridge.sim_node", "--ros-args", "-p", "mode:=kinematic",
+       "-p", "idle_publish_hz:=0.0")
+CURRICULUM = ("pccl_curriculum.curriculum_node", "--ros-args", "-p", "e0:=0.4", "-p", "em:=0.2",
+              "-p", "decay_epochs:=4")
+
+
+def epochs_done(run_dir: Path) -> list[int]:
+    path = run_dir / "metrics.csv"
+    if not path.exists():
+        return []
+    with path.open() as fh:
+        return [int(r["epoch"]) for r in csv.DictReader(fh)]
+
+
+def wait_for_epochs(run_dir: Path, n: int, proc: subprocess.Popen, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while len(epochs_done(run_dir)) < n:
+        assert proc.poll() is None, proc.communicate()[1][-3000:]
+        assert time.monotonic() < deadline, f"no {n} epochs within {timeout_s} s"
+        time.sleep(0.2)
+
+
+def start_train(run_dir: Path, epochs: int) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "pccl_agent.train", "--attach", "--epochs", str(epochs),
+         "--e0", "0.4", "--em", "0.2", "--decay-epochs", "4", "--episodes-per-epoch", "3",
+         "--eval-every", "100", "--eval-goals", "2", "--buffer-size", "20000", "--no-progress",
+         "--run-dir", str(run_dir), "--set", "train.arm_timeout_s=2.0",
+         "--set", "train.curriculum_timeout_s=2.0", "--set", "train.arm_recovery_timeout_s=60"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_arm_killed_mid_training_is_waited_for_and_training_continues(
+        ros_domain: int, tmp_path: Path, node_processes) -> None:
+    sim = node_processes.start(*SIM)
+    node_processes.start(*CURRICULUM)
+    run_dir = tmp_path / "run"
+    train = start_train(run_dir, epochs=6)
+    node_processes.procs.append(train)
+    wait_for_epochs(run_dir, 2, train, timeout_s=60)
+    os.kill(sim.pid, signal.SIGKILL)  # no goodbye on the graph: the agent must notice
+    sim.wait(timeout=5)
+    time.sleep(3.0)
+    node_processes.start(*SIM)
+    _, err = train.communicate(timeout=120)
+    assert train.returncode == 0, err[-3000:]
+    assert "pccl/ee_pose" in err or "joint_states" in err  # the silent topic is named
+    assert "episode dropped" in err
+    assert epochs_done(run_dir) == list(range(6))  # no epoch missing or duplicated
+    assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] == 6
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_curriculum_restart_republishes_and_no_epoch_uses_a_stale_epsilon(
+        ros_domain: int, tmp_path: Path, node_processes) -> None:
+    node_processes.start(*SIM)
+    curriculum = node_processes.start(*CURRICULUM)
+    run_dir = tmp_path / "run"
+    train = start_train(run_dir, epochs=6)
+    node_processes.procs.append(train)
+    wait_for_epochs(run_dir, 2, train, timeout_s=60)
+    os.kill(curriculum.pid, signal.SIGKILL)
+    curriculum.wait(timeout=5)
+    time.sleep(3.0)
+    node_processes.start(*CURRICULUM)
+    _, err = train.communicate(timeout=120)
+    assert train.returncode == 0, err[-3000:]
+    with (run_dir / "metrics.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    expected = {0: 0.4, 4: 0.2, 5: 0.2}  # eps(0) = e0, eps(k >= s) = em
+    for row in rows:
+        epoch = int(row["epoch"])
+        if epoch in expected:
+            assert float(row["epsilon"]) == pytest.approx(expected[epoch], abs=1e-12)
+    eps = [float(r["epsilon"]) for r in rows]
+    assert eps == sorted(eps, reverse=True) and len(set(eps)) >= 4  # fresh value each epoch
