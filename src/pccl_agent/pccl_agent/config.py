@@ -17,6 +17,7 @@ from typing import Any
 import yaml
 
 from pccl_agent.ddpg import DDPGConfig
+from pccl_agent.her import ReplayConfig
 from pccl_agent.task import TaskConfig
 from pccl_curriculum.schedules import ScheduleConfig
 from pccl_sim_bridge.goal_sampler import GoalSamplerConfig
@@ -117,6 +118,7 @@ class ExperimentConfig:
     ddpg: DDPGConfig = field(default_factory=DDPGConfig)
     curriculum: ScheduleConfig = field(default_factory=ScheduleConfig)
     goals: GoalSamplerConfig = field(default_factory=GoalSamplerConfig)
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
 
     def validate(self) -> ExperimentConfig:
         """Validate every section; errors are prefixed with the section name."""

@@ -20,6 +20,7 @@ import numpy as np
 from pccl_agent.checkpoint import load_checkpoint, save_checkpoint
 from pccl_agent.config import ExperimentConfig
 from pccl_agent.ddpg import DDPG
+from pccl_agent.her import relabel
 from pccl_agent.replay_buffer import ReplayBuffer
 from pccl_agent.rollout import EpisodeResult, replay_fields, run_episode
 from pccl_agent.task import ReachTask
@@ -59,7 +60,7 @@ class ScheduleEpsilon:
 
 def seeds_for(seed: int) -> dict[str, int]:
     """Independent child seeds of the master seed, one per random stream."""
-    names = ("goals", "explore", "replay", "torch", "sim")
+    names = ("goals", "explore", "replay", "torch", "sim", "her")  # append only: keeps seeds
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
@@ -84,8 +85,10 @@ class Trainer:
                                        for _ in range(config.train.eval_goals)]
         self.explore_rng = np.random.default_rng(seeds["explore"])
         self.agent = DDPG(self.task.obs_dim, self.task.act_dim, config.ddpg, seed=seeds["torch"])
-        self.buffer = ReplayBuffer(config.train.buffer_size, replay_fields(self.task),
-                                   seed=seeds["replay"])
+        # t / T (step index, episode length) locate an episode's later poses for HER.
+        fields = {**replay_fields(self.task), "t": (), "T": ()}
+        self.buffer = ReplayBuffer(config.train.buffer_size, fields, seed=seeds["replay"])
+        self.her_rng = np.random.default_rng(seeds["her"])
         self.epoch = 0  # next epoch to run
         self.env_steps = 0
         self.wall_s = 0.0
@@ -127,7 +130,10 @@ class Trainer:
 
     # -- the loop ----------------------------------------------------------------------
     def _sample(self, batch_size: int) -> dict[str, np.ndarray]:
-        b = self.buffer.sample(batch_size)
+        idx = self.buffer.sample_indices(batch_size)
+        b = self.buffer.get(idx)
+        if self.config.replay.her_strategy != "none":
+            b = relabel(b, idx, self.buffer, self.task, self.config.replay, self.her_rng)
         eps = b["epsilon"][:, None]
         return {"obs": np.concatenate([b["state"], b["goal"], eps], axis=1),
                 "next_obs": np.concatenate([b["next_state"], b["goal"], eps], axis=1),
@@ -143,7 +149,9 @@ class Trainer:
                                       collect=True)
             # The whole episode enters replay only once it is complete: an arm failure
             # mid-episode (an exception above) leaves no partial episode behind.
-            self.buffer.add_batch(**result.transitions)
+            steps = len(result.transitions["reward"])
+            self.buffer.add_batch(**result.transitions, t=np.arange(steps),
+                                  T=np.full(steps, steps))
             if self.config.ddpg.normalize_inputs:
                 t = result.transitions
                 eps = t["epsilon"][:, None]
@@ -201,7 +209,8 @@ class Trainer:
             "agent": self.agent.state_dict(),
             "rng": {"goals": self.goal_sampler.rng.bit_generator.state,
                     "explore": self.explore_rng.bit_generator.state,
-                    "replay": self.buffer.rng.bit_generator.state},
+                    "replay": self.buffer.rng.bit_generator.state,
+                    "her": self.her_rng.bit_generator.state},
         })
         if self.config.train.persist_replay:
             save_checkpoint(self.run_dir / "replay.pt", self.buffer.state_dict())
@@ -213,6 +222,8 @@ class Trainer:
         self.goal_sampler.rng.bit_generator.state = state["rng"]["goals"]
         self.explore_rng.bit_generator.state = state["rng"]["explore"]
         self.buffer.rng.bit_generator.state = state["rng"]["replay"]
+        if "her" in state["rng"]:
+            self.her_rng.bit_generator.state = state["rng"]["her"]
         self.epoch = int(state["epoch"])
         self.env_steps = int(state["env_steps"])
         self.wall_s = float(state["wall_s"])
