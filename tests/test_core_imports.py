@@ -39,6 +39,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_sim_bridge.description",
     "pccl_sim_bridge.kinematics",
     "pccl_sim_bridge.goal_sampler",
+    "pccl_sim_bridge.ur_bridge_core",
     "pccl_curriculum",
     "pccl_curriculum.schedules",
     "pccl_agent",
@@ -51,8 +52,11 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.config",
     "pccl_agent.checkpoint",
     "pccl_agent.trainer",
+    "pccl_agent.her",
     "pccl_agent.rollout",
     "pccl_agent.policy",
+    "pccl_agent.goal_validation",
+    "pccl_agent.reacher",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
 
@@ -71,6 +75,7 @@ ROS_ADAPTERS = (
     "pccl_msgs_py.spinning",
     "pccl_msgs_py.params",
     "pccl_sim_bridge.sim_node",
+    "pccl_sim_bridge.ur_bridge_node",
     "pccl_curriculum.curriculum_node",
     "pccl_agent.ros_interface",
 )
@@ -81,6 +86,7 @@ WIRING_MODULES = (
     "pccl_agent.graph",
     "pccl_agent.session",
     "pccl_agent.train",
+    "pccl_agent.serve",
 )
 """Entry points that wire cores and adapters together: not checked here."""
 
