@@ -23,11 +23,12 @@ setup(
     maintainer_email="maintainers@pccl-reach.dev",
     description=(
         "The learning side of PCCL: reach task, DDPG with UVFA, trainer, "
-        "train/evaluate entry points."
+        "train/evaluate/serve entry points."
     ),
     license="BSD-3-Clause",
     entry_points={"console_scripts": [
         "train = pccl_agent.train:main",
         "evaluate = pccl_agent.evaluate:main",
+        "serve = pccl_agent.serve:main",
     ]},
 )

@@ -28,12 +28,16 @@ def _param(name: str, value: object) -> list[str]:
     return ["-p", f"{name}:={text}"]
 
 
-def sim_node_args(config: ExperimentConfig, sim_seed: int) -> list[str]:
-    """ROS arguments that make sim_node simulate what the inproc transport would."""
+def sim_node_args(config: ExperimentConfig, sim_seed: int,
+                  idle_publish_hz: float = 0.0) -> list[str]:
+    """ROS arguments that make sim_node simulate what the inproc transport would.
+
+    Training keeps idle publishing off (every state is an answer); ``serve`` turns it on,
+    so viewers see the arm between goals as they would a real arm's driver."""
     args = ["--ros-args"]
     args += _param("mode", config.train.arm_mode)
     args += _param("seed", sim_seed)
-    args += _param("idle_publish_hz", 0.0)
+    args += _param("idle_publish_hz", float(idle_publish_hz))
     if config.train.namespace:
         args += ["-r", f"__ns:={config.train.namespace}"]
     return args
@@ -50,16 +54,23 @@ def curriculum_node_args(config: ExperimentConfig) -> list[str]:
     return args
 
 
+NodeSpec = tuple[str, str, list[str]]
+"""(name, module, arguments) of one child node; its log is ``<run_dir>/<name>.log``."""
+
+
 class NodeGraph:
-    """The sim and curriculum nodes of one run, with their logs in the run folder."""
+    """The sim and curriculum nodes of one run, with their logs in the run folder.
+
+    ``specs`` replaces the training graph with other nodes (``serve`` starts only sim_node).
+    """
 
     def __init__(self, config: ExperimentConfig, run_dir: Path, sim_seed: int,
-                 max_restarts: int = 0) -> None:
+                 max_restarts: int = 0, specs: list[NodeSpec] | None = None) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
         self.run_dir = run_dir
         self.max_restarts = max_restarts
         self.restarts = 0
-        self._specs = [
+        self._specs = specs if specs is not None else [
             ("sim_node", "pccl_sim_bridge.sim_node", sim_node_args(config, sim_seed)),
             ("curriculum_node", "pccl_curriculum.curriculum_node",
              curriculum_node_args(config)),

@@ -3,13 +3,14 @@ serving, so all three step the arm the same way."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from pccl_agent.ddpg import DDPG
 from pccl_agent.task import ReachTask
-from pccl_msgs_py.arm import Arm
+from pccl_msgs_py.arm import Arm, ArmState
 from pccl_sim_bridge.goal_sampler import Goal
 
 
@@ -31,6 +32,44 @@ def replay_fields(task: ReachTask) -> dict[str, tuple[int, ...]]:
             "reward": (), "done": (), "achieved_next": (7,), "desired": (7,)}
 
 
+@dataclass
+class StepRecord:
+    """One step of a reach: what the policy saw and did, and what the arm answered."""
+
+    state_vec: np.ndarray  # (state_dim,) before the step
+    action: np.ndarray  # (act_dim,) in [-1, 1]
+    next_state: ArmState  # the arm's answer
+    next_vec: np.ndarray  # (state_dim,) of the answer
+    achieved7: np.ndarray  # (7,) tool pose of the answer
+    reward: np.ndarray  # () the task's reward for the answer
+    success: bool  # the answer is within epsilon of the goal
+
+
+def reach_steps(task: ReachTask, act: Callable[[np.ndarray], np.ndarray], arm: Arm,
+                state: ArmState, desired7: np.ndarray, epsilon: float, max_steps: int
+                ) -> Iterator[StepRecord]:
+    """Step ``arm`` from ``state`` towards ``desired7`` with ``act(obs)`` until success at
+    ``epsilon`` (the last record yielded) or ``max_steps`` steps.
+
+    The one stepping loop of training, evaluation and serving. A consumer may stop early
+    (serving pre-empts a goal this way); the arm is then at the last yielded state.
+    """
+    goal_vec = task.encode_pose(desired7)
+    state_vec = task.state_vector(state)
+    for _ in range(max_steps):
+        obs = task.observation(state_vec, goal_vec, epsilon)
+        action = act(obs)
+        next_state = arm.step(task.action_to_increment(action, state.joint_positions))
+        next_vec = task.state_vector(next_state)
+        achieved7 = task.pose7(next_state)
+        reward, success_arr = task.compute_reward(achieved7, desired7, epsilon)
+        success = bool(success_arr)
+        yield StepRecord(state_vec, action, next_state, next_vec, achieved7, reward, success)
+        if success:
+            return
+        state, state_vec = next_state, next_vec
+
+
 def run_episode(task: ReachTask, agent: DDPG, arm: Arm, goal: Goal, epsilon: float,
                 explore: bool, rng: np.random.Generator | None, collect: bool
                 ) -> EpisodeResult:
@@ -38,27 +77,23 @@ def run_episode(task: ReachTask, agent: DDPG, arm: Arm, goal: Goal, epsilon: flo
     desired7 = np.concatenate([goal.position, goal.quat_xyzw])
     goal_vec = task.encode_pose(desired7)
     state = arm.reset()
-    state_vec = task.state_vector(state)
     rows: dict[str, list] = {k: [] for k in replay_fields(task)} if collect else {}
     success = False
     steps = 0
-    for steps in range(1, task.config.max_steps + 1):  # noqa: B007 - read after the loop
-        obs = task.observation(state_vec, goal_vec, epsilon)
-        action = agent.act(obs, explore=explore, rng=rng)
-        next_state = arm.step(task.action_to_increment(action, state.joint_positions))
-        next_vec = task.state_vector(next_state)
-        achieved7 = task.pose7(next_state)
-        reward, success_arr = task.compute_reward(achieved7, desired7, epsilon)
-        success = bool(success_arr)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        return agent.act(obs, explore=explore, rng=rng)
+
+    for steps, rec in enumerate(  # noqa: B007 - read after the loop
+            reach_steps(task, act, arm, state, desired7, epsilon, task.config.max_steps), 1):
         if collect:
-            for key, value in (("state", state_vec), ("next_state", next_vec),
-                               ("goal", goal_vec), ("epsilon", epsilon), ("action", action),
-                               ("reward", float(reward)), ("done", float(success)),
-                               ("achieved_next", achieved7), ("desired", desired7)):
+            for key, value in (("state", rec.state_vec), ("next_state", rec.next_vec),
+                               ("goal", goal_vec), ("epsilon", epsilon),
+                               ("action", rec.action), ("reward", float(rec.reward)),
+                               ("done", float(rec.success)), ("achieved_next", rec.achieved7),
+                               ("desired", desired7)):
                 rows[key].append(value)
-        state, state_vec = next_state, next_vec
-        if success:
-            break
+        state, success = rec.next_state, rec.success
     d_pos, d_orient = (float(d) for d in task.distances(task.pose7(state), desired7))
     transitions = {k: np.asarray(v) for k, v in rows.items()} if collect else {}
     return EpisodeResult(success, steps, d_pos, d_orient, transitions)

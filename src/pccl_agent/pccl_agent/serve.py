@@ -1,0 +1,497 @@
+"""``serve``: reach the poses other systems publish, with a trained policy, and report each.
+
+Listens on ``pccl/goal`` (geometry_msgs/PoseStamped), reaches each accepted goal with the
+run's greedy policy from wherever the arm is (no reset between goals unless
+--reset-each-goal), until success at --epsilon (default: the run's e_m; it is also the UVFA
+input) or --max-steps steps (default: the run's episode length), and publishes one
+``pccl/reach_result`` per goal received. ``--arm sim`` starts a MuJoCo ``sim_node`` as a
+child process (a venv has no ``launch``; its log goes to --log-dir) and ends it on exit;
+``--arm attach`` drives whatever arm node serves the contract in the namespace (sim_node,
+or a real-arm bridge started by ``serve.launch.py``).
+
+Goals. Frame ``base_link`` only: this stack does no TF lookups, so a pose in any other frame
+is rejected (transform it first). Also rejected, before the arm is touched: NaN or inf
+values, a quaternion whose norm is off 1 by more than 1e-3, a position outside the arm's
+reach (a shell around the shoulder from the kinematics), tool0 or the wrist centre below
+the table plus clearance (defaults: the run's goal sampler), or outside an optional --box.
+See ``pccl_agent.goal_validation``. Give every goal a distinct ``header.stamp``: results
+name their goal by it.
+
+Goals that arrive during a reach (--goal-policy):
+  queue (default)  FIFO, up to --queue-size waiting goals; a goal arriving at a full queue
+                   is rejected ("queue full"). Each queued goal starts where the last ended.
+  preempt          the newest accepted goal wins: the running reach stops after the step in
+                   flight (reported WARN, outcome 'preempted') and the new goal starts from
+                   there; a goal still waiting when a newer one arrives is reported
+                   'preempted' with 0 steps. A rejected goal pre-empts nothing.
+
+Result (diagnostic_msgs/DiagnosticStatus on ``pccl/reach_result``, reliable, volatile):
+  level    OK = reached within epsilon; WARN = step budget exhausted or pre-empted;
+           ERROR = goal rejected (the arm did not move) or the arm failed during the reach
+  name     this node's fully qualified name
+  message  the reason, for a person
+  values   (strings; floats as Python reprs, 'nan' where not measured):
+    goal_stamp_ns          header.stamp of the goal, integer nanoseconds
+    success                'true' | 'false'
+    steps                  policy steps taken for this goal (0 if rejected or not started)
+    position_error_m       tool0 distance from the goal position at the final state
+    orientation_error_rad  orientation distance at the final state (the run's
+                           orientation_distance: geodesic angle by default)
+    epsilon                the precision the goal was reached for
+    outcome                reached | budget_exhausted | preempted | rejected | arm_error
+    max_steps              the step budget
+    goal_frame_id          the goal's header.frame_id
+    final_stamp_ns         stamp of the arm state the errors were measured at ('' if none)
+    final_joint_positions  that state's six joint angles, rad, comma-separated, in UR joint
+                           order (shoulder_pan ... wrist_3); '' if none
+    start_joint_positions  the joint angles the reach started from, same format
+
+Exit codes: 0 stopped by SIGINT/SIGTERM, 2 bad arguments or an unusable checkpoint,
+3 no arm node appeared within --discovery-timeout, 4 the sim_node child died.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import copy
+import itertools
+import logging
+import math
+import signal
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from pccl_agent.checkpoint import CheckpointError
+from pccl_agent.config import ARM_MODES
+from pccl_msgs_py.contract import GOAL_TOPIC
+
+if TYPE_CHECKING:  # rclpy, torch and pinocchio load only once the arguments are good
+    import numpy as np
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from geometry_msgs.msg import PoseStamped
+
+    from pccl_agent.config import ExperimentConfig
+    from pccl_agent.goal_validation import GoalValidator, WorkspaceConfig
+    from pccl_agent.graph import NodeGraph
+    from pccl_agent.policy import TrainedPolicy
+    from pccl_agent.reacher import Reacher
+    from pccl_agent.ros_interface import AgentRosInterface
+
+logger = logging.getLogger("pccl_agent.serve")
+
+EXIT_OK, EXIT_USAGE, EXIT_SILENT, EXIT_NODE_DIED = 0, 2, 3, 4
+GOAL_POLICIES = ("queue", "preempt")
+ARMS = ("sim", "attach")
+REJECTED, ARM_ERROR = "rejected", "arm_error"
+SIM_IDLE_PUBLISH_HZ = 10.0
+"""With --arm sim, the sim publishes its state at this rate between goals (like a driver)."""
+
+
+@dataclass
+class ServeSettings:
+    """How goals are served; one field per command-line flag."""
+
+    epsilon: float
+    max_steps: int
+    goal_policy: str = "queue"
+    queue_size: int = 16
+    reset_each_goal: bool = False
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="serve",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Example: serve --checkpoint runs/my-run --arm sim --arm-mode dynamic\n"
+               "Arguments after --ros-args go to rclpy (remaps, e.g. -r __ns:=/arm2).",
+    )
+    p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
+                   help="a run folder (its checkpoint.pt and config.yaml) or a checkpoint "
+                        "file with config.yaml beside it")
+    p.add_argument("--epsilon", type=float, default=None,
+                   help="success precision (m and rad), also the policy's UVFA input "
+                        "(default: the run's final precision e_m)")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="step budget per goal (default: the run's task.max_steps)")
+    p.add_argument("--arm", choices=ARMS, default="sim",
+                   help="sim: start a MuJoCo sim_node child; attach: use the running arm "
+                        "node (default sim)")
+    p.add_argument("--arm-mode", choices=ARM_MODES, default=None,
+                   help="--arm sim: simulator mode (default: the run's train.arm_mode)")
+    p.add_argument("--goal-policy", choices=GOAL_POLICIES, default="queue",
+                   help="what a goal arriving during a reach does (default queue)")
+    p.add_argument("--queue-size", type=int, default=16,
+                   help="queue: most goals waiting at once (default 16)")
+    p.add_argument("--reset-each-goal", action="store_true",
+                   help="reset the arm to its initial pose before each goal (default: start "
+                        "from where the arm is)")
+    p.add_argument("--namespace", default="",
+                   help="ROS namespace of the contract topics, for this node and the sim "
+                        "child (a '--ros-args -r __ns:=/ns' remap counts too)")
+    p.add_argument("--table-height", type=float, default=None,
+                   help="table plane z in base_link, m (default: the run's goals.table_height)")
+    p.add_argument("--min-clearance", type=float, default=None,
+                   help="tool0 and wrist centre above the table, m (default: the run's "
+                        "goals.min_clearance)")
+    p.add_argument("--reach-margin", type=float, default=0.0,
+                   help="shrink the arm's outer reach by this much, m (default 0)")
+    p.add_argument("--box", default=None, metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
+                   help="also require goal positions in this box (m, base_link)")
+    p.add_argument("--arm-timeout", type=float, default=10.0,
+                   help="seconds to wait for the arm's answer to a step (default 10)")
+    p.add_argument("--discovery-timeout", type=float, default=30.0,
+                   help="seconds to wait at start for the arm node (default 30)")
+    p.add_argument("--log-dir", default=None,
+                   help="--arm sim: folder for sim_node.log (default: a new temporary folder)")
+    return p
+
+
+def parse_box(text: str | None) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """'x0,y0,z0,x1,y1,z1' -> ((x0, y0, z0), (x1, y1, z1)); None -> ((), ())."""
+    if text is None:
+        return (), ()
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--box needs six numbers, got '{text}'") from None
+    if len(values) != 6:
+        raise ValueError(f"--box needs six numbers XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX, got "
+                         f"{len(values)}")
+    return tuple(values[:3]), tuple(values[3:])
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """Raise ValueError naming the first bad argument (before anything heavy loads)."""
+    if args.epsilon is not None and not (math.isfinite(args.epsilon) and args.epsilon > 0):
+        raise ValueError(f"--epsilon must be a finite number > 0, got {args.epsilon}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
+    if args.queue_size < 1:
+        raise ValueError(f"--queue-size must be >= 1, got {args.queue_size}")
+    for flag in ("arm_timeout", "discovery_timeout"):
+        value = getattr(args, flag)
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"--{flag.replace('_', '-')} must be > 0, got {value}")
+    if args.arm_mode is not None and args.arm != "sim":
+        raise ValueError("--arm-mode applies to --arm sim only (an attached arm has its own)")
+    parse_box(args.box)
+
+
+def resolve_settings(args: argparse.Namespace, config: ExperimentConfig) -> ServeSettings:
+    """Serving settings from the flags, defaults from the run's config (e_m, max_steps)."""
+    return ServeSettings(
+        epsilon=config.final_precision if args.epsilon is None else float(args.epsilon),
+        max_steps=config.task.max_steps if args.max_steps is None else int(args.max_steps),
+        goal_policy=args.goal_policy, queue_size=args.queue_size,
+        reset_each_goal=args.reset_each_goal)
+
+
+def resolve_workspace(args: argparse.Namespace, config: ExperimentConfig) -> WorkspaceConfig:
+    """The goal workspace from the flags; table and clearance default to the run's goals."""
+    from pccl_agent.goal_validation import WorkspaceConfig
+
+    box_lower, box_upper = parse_box(args.box)
+    goals = config.goals
+    return WorkspaceConfig(
+        table_height=goals.table_height if args.table_height is None else args.table_height,
+        min_clearance=goals.min_clearance if args.min_clearance is None
+        else args.min_clearance,
+        reach_margin=args.reach_margin, box_lower=box_lower, box_upper=box_upper).validate()
+
+
+def result_status(goal_stamp_ns: int, frame_id: str, outcome: str, message: str,
+                  epsilon: float, max_steps: int, name: str, success: bool = False,
+                  steps: int = 0, position_error: float = math.nan,
+                  orientation_error: float = math.nan, final_stamp_ns: int | None = None,
+                  final_joints: np.ndarray | None = None,
+                  start_joints: np.ndarray | None = None) -> DiagnosticStatus:
+    """The ``pccl/reach_result`` message of one goal (see the module docstring)."""
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    if outcome == "reached":
+        level = DiagnosticStatus.OK
+    elif outcome in (REJECTED, ARM_ERROR):
+        level = DiagnosticStatus.ERROR
+    else:
+        level = DiagnosticStatus.WARN
+    values = {
+        "goal_stamp_ns": str(goal_stamp_ns),
+        "success": "true" if success else "false",
+        "steps": str(int(steps)),
+        "position_error_m": repr(float(position_error)),
+        "orientation_error_rad": repr(float(orientation_error)),
+        "epsilon": repr(float(epsilon)),
+        "outcome": outcome,
+        "max_steps": str(int(max_steps)),
+        "goal_frame_id": frame_id,
+        "final_stamp_ns": "" if final_stamp_ns is None else str(final_stamp_ns),
+        "final_joint_positions": _joints_text(final_joints),
+        "start_joint_positions": _joints_text(start_joints),
+    }
+    return DiagnosticStatus(level=level, name=name, message=message, hardware_id="",
+                            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+
+def _joints_text(joints: np.ndarray | None) -> str:
+    return "" if joints is None else ",".join(repr(float(v)) for v in joints)
+
+
+@dataclass
+class _Goal:
+    stamp_ns: int
+    frame_id: str
+    pose7: np.ndarray  # (7,) position + unit quaternion xyzw, validated
+
+
+class GoalServer:
+    """The serve node's goal side: subscription, validation, queue, results.
+
+    Everything runs on the agent node's one EventsExecutor thread: goal callbacks fire
+    while the arm is being stepped (RosArm spins while it waits), so a goal can queue or
+    pre-empt mid-reach.
+    """
+
+    def __init__(self, ros: AgentRosInterface, reacher: Reacher, validator: GoalValidator,
+                 settings: ServeSettings) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from geometry_msgs.msg import PoseStamped
+
+        from pccl_msgs_py import contract
+        from pccl_msgs_py.qos import STATUS_QOS
+
+        self.ros = ros
+        self.reacher = reacher
+        self.validator = validator
+        self.settings = settings
+        node = ros.node
+        self.name = node.get_fully_qualified_name()
+        self._result_pub = node.create_publisher(DiagnosticStatus, contract.REACH_RESULT_TOPIC,
+                                                 STATUS_QOS)
+        self._goal_sub = node.create_subscription(PoseStamped, contract.GOAL_TOPIC,
+                                                  self._on_goal, STATUS_QOS)
+        self._pending: collections.deque[_Goal] = collections.deque()
+        self._running: _Goal | None = None
+        self._preempt = False
+
+    # -- goals in ------------------------------------------------------------------------
+    def _on_goal(self, msg: PoseStamped) -> None:
+        from pccl_msgs_py.conversions import stamp_to_ns
+
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        frame = msg.header.frame_id
+        p, o = msg.pose.position, msg.pose.orientation
+        check = self.validator.check(frame, [p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
+        if not check.ok:
+            self._reject(stamp_ns, frame, f"goal rejected, arm not moved: {check.reason}")
+            return
+        goal = _Goal(stamp_ns, frame, check.pose7)
+        if self.settings.goal_policy == "preempt":
+            while self._pending:
+                old = self._pending.popleft()
+                self._publish(result_status(
+                    old.stamp_ns, old.frame_id, "preempted",
+                    f"pre-empted by goal {stamp_ns} before it started", self.settings.epsilon,
+                    self.settings.max_steps, self.name))
+            self._pending.append(goal)
+            if self._running is not None:
+                self._preempt = True
+        elif len(self._pending) >= self.settings.queue_size:
+            self._reject(stamp_ns, frame, f"goal rejected, not attempted: queue full "
+                                          f"({self.settings.queue_size} goals waiting)")
+        else:
+            self._pending.append(goal)
+
+    def _reject(self, stamp_ns: int, frame: str, message: str) -> None:
+        self.ros.node.get_logger().warning(f"goal {stamp_ns}: {message}")
+        self._publish(result_status(stamp_ns, frame, REJECTED, message, self.settings.epsilon,
+                                    self.settings.max_steps, self.name))
+
+    def _publish(self, status: DiagnosticStatus) -> None:
+        self._result_pub.publish(status)
+
+    def abandon_pending(self, reason: str) -> None:
+        """Answer every waiting goal with an ERROR result (the server cannot reach them)."""
+        while self._pending:
+            goal = self._pending.popleft()
+            self._publish(result_status(goal.stamp_ns, goal.frame_id, ARM_ERROR,
+                                        f"goal not attempted: {reason}", self.settings.epsilon,
+                                        self.settings.max_steps, self.name))
+
+    # -- reaching ------------------------------------------------------------------------
+    def has_pending(self) -> bool:
+        return bool(self._pending)
+
+    def run_next(self) -> None:
+        """Reach the oldest waiting goal (if any) and publish its result."""
+        from pccl_msgs_py.arm import ArmTimeoutError
+        from pccl_msgs_py.contract import ContractError
+
+        if not self._pending:
+            return
+        goal = self._running = self._pending.popleft()
+        self._preempt = False
+        s = self.settings
+        try:
+            out = self.reacher.reach(goal.pose7, s.epsilon, s.max_steps,
+                                     should_stop=lambda: self._preempt)
+        except (ArmTimeoutError, ContractError, RuntimeError) as exc:
+            if not self.ros.context.ok():
+                raise  # shut down (SIGINT/SIGTERM) while a step was in flight
+            self.ros.node.get_logger().error(f"goal {goal.stamp_ns}: arm failed: {exc}")
+            self._publish(result_status(goal.stamp_ns, goal.frame_id, ARM_ERROR,
+                                        f"arm failed during the reach: {exc}", s.epsilon,
+                                        s.max_steps, self.name))
+            return
+        finally:
+            self._running = None
+        if out.outcome == "reached":
+            message = f"reached within epsilon {s.epsilon:g} in {out.steps} steps"
+        elif out.outcome == "preempted":
+            message = f"pre-empted by a newer goal after {out.steps} steps"
+        else:
+            message = f"step budget of {s.max_steps} exhausted before reaching epsilon " \
+                      f"{s.epsilon:g}"
+        message += f" (position error {out.position_error:.4f} m, orientation error " \
+                   f"{out.orientation_error:.4f} rad)"
+        self.ros.node.get_logger().info(f"goal {goal.stamp_ns}: {message}")
+        self._publish(result_status(
+            goal.stamp_ns, goal.frame_id, out.outcome, message, s.epsilon, s.max_steps,
+            self.name, success=out.success, steps=out.steps,
+            position_error=out.position_error, orientation_error=out.orientation_error,
+            final_stamp_ns=out.final_state.stamp_ns,
+            final_joints=out.final_state.joint_positions,
+            start_joints=out.start_state.joint_positions))
+
+
+def namespace_remap(ros_args: list[str]) -> str | None:
+    """The namespace an ``-r __ns:=/ns`` (or ``--remap``) in ``ros_args`` sets, if any."""
+    found = None
+    for flag, value in itertools.pairwise(ros_args):
+        if flag in ("-r", "--remap") and value.startswith("__ns:="):
+            found = value.removeprefix("__ns:=")
+    return found
+
+
+def _sim_graph(config: ExperimentConfig, args: argparse.Namespace, ros_args: list[str]
+               ) -> NodeGraph:
+    from pccl_agent.graph import NodeGraph, sim_node_args
+    from pccl_agent.trainer import seeds_for
+
+    sim_config = copy.deepcopy(config)
+    if args.arm_mode is not None:
+        sim_config.train.arm_mode = args.arm_mode
+    # The sim child lives where this node does: --namespace, or a remap from --ros-args.
+    sim_config.train.namespace = namespace_remap(ros_args) or args.namespace
+    log_dir = Path(args.log_dir) if args.log_dir else Path(tempfile.mkdtemp(prefix="pccl_serve_"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    seed = seeds_for(config.train.seed)["sim"]
+    specs = [("sim_node", "pccl_sim_bridge.sim_node",
+              sim_node_args(sim_config, seed, idle_publish_hz=SIM_IDLE_PUBLISH_HZ))]
+    logger.info("sim_node (mode %s) log: %s", sim_config.train.arm_mode, log_dir / "sim_node.log")
+    return NodeGraph(sim_config, log_dir, seed, specs=specs)
+
+
+def fail(message: str, code: int = EXIT_USAGE) -> int:
+    """Print ``serve: message`` on stderr; return the exit code."""
+    print(f"serve: {message}", file=sys.stderr)
+    return code
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s: %(message)s")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    args = build_parser().parse_args(argv[:split])
+    ros_args = argv[split:]
+
+    try:
+        check_arguments(args)
+    except ValueError as exc:
+        return fail(str(exc))
+
+    # Heavy imports (torch, pinocchio, rclpy) only after the arguments are known good.
+    from pccl_agent.goal_validation import GoalValidator
+    from pccl_agent.policy import load_policy
+
+    try:
+        policy = load_policy(args.checkpoint)
+    except CheckpointError as exc:
+        return fail(f"cannot load the policy: {exc}")
+    try:
+        validator = GoalValidator(resolve_workspace(args, policy.config))
+    except ValueError as exc:
+        return fail(f"bad workspace: {exc}")
+    settings = resolve_settings(args, policy.config)
+    return _serve(policy, validator, settings, args, ros_args)
+
+
+def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSettings,
+           args: argparse.Namespace, ros_args: list[str]) -> int:
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from pccl_agent.reacher import Reacher
+    from pccl_agent.ros_interface import AgentRosInterface
+    from pccl_msgs_py.arm import ArmTimeoutError
+
+    graph = _sim_graph(policy.config, args, ros_args) if args.arm == "sim" else None
+    ros = None
+    # rclpy turns SIGINT into a context shutdown but leaves SIGTERM fatal (measured: exit
+    # 143, sim child orphaned): make SIGTERM an interrupt, so the finally below runs.
+    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        if graph is not None:
+            graph.start()
+        ros = AgentRosInterface(args.namespace, args.arm_timeout, need_curriculum=False,
+                                ros_args=ros_args)
+        reacher = Reacher(policy, ros.arm, settings.max_steps, settings.reset_each_goal)
+        server = GoalServer(ros, reacher, validator, settings)
+        log = ros.node.get_logger()
+        try:
+            ros.wait_for_graph(args.discovery_timeout)
+        except ArmTimeoutError as exc:
+            if graph is not None:
+                graph.check_alive()  # a crashed sim explains the silence best
+            server.abandon_pending(f"no arm node: {exc}")
+            return fail(f"{exc}", EXIT_SILENT)
+        env = validator.envelope
+        log.info(f"serving {policy.checkpoint_path} (epoch {policy.epoch}) on "
+                 f"{ros.node.resolve_topic_name(GOAL_TOPIC)}: epsilon {settings.epsilon:g}, "
+                 f"max {settings.max_steps} steps, goal policy {settings.goal_policy}, arm "
+                 f"{args.arm}; reach {env.min_reach:.3f}..{validator.max_reach:.3f} m from "
+                 f"the shoulder")
+        while rclpy.ok(context=ros.context):
+            if server.has_pending():
+                server.run_next()
+            else:
+                ros.spin_until(server.has_pending, 0.2)
+            if graph is not None:
+                graph.check_alive()
+        return EXIT_OK
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return EXIT_OK
+    except RuntimeError as exc:
+        if "exited with code" in str(exc):
+            return fail(str(exc), EXIT_NODE_DIED)
+        if ros is not None and not rclpy.ok(context=ros.context):
+            return EXIT_OK  # shut down by a signal while a step was in flight
+        raise
+    finally:
+        signal.signal(signal.SIGTERM, previous_sigterm)
+        if ros is not None:
+            ros.close()
+        if graph is not None:
+            graph.stop()
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
