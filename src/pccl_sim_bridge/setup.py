@@ -28,5 +28,6 @@ setup(
     license="BSD-3-Clause",
     entry_points={"console_scripts": [
         "sim_node = pccl_sim_bridge.sim_node:main",
+        "ur_bridge_node = pccl_sim_bridge.ur_bridge_node:main",
     ]},
 )
