@@ -93,3 +93,27 @@ def test_curriculum_restart_republishes_and_no_epoch_uses_a_stale_epsilon(
             assert float(row["epsilon"]) == pytest.approx(expected[epoch], abs=1e-12)
     eps = [float(r["epsilon"]) for r in rows]
     assert eps == sorted(eps, reverse=True) and len(set(eps)) >= 4  # fresh value each epoch
+
+
+def test_trainer_sigkilled_mid_epoch_resumes_from_the_last_complete_checkpoint(
+        tmp_path: Path) -> None:
+    run_dir = tmp_path / "killed"
+    args = [sys.executable, "-m", "pccl_agent.train", "--transport", "inproc", "--epochs", "40",
+            "--episodes-per-epoch", "3", "--eval-every", "100", "--eval-goals", "2",
+            "--buffer-size", "20000", "--no-progress", "--run-dir", str(run_dir),
+            "--set", "train.checkpoint_every=2", "--set", "ddpg.hidden=[64,64]"]
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_epochs(run_dir, 5, proc, timeout_s=60)
+        os.kill(proc.pid, signal.SIGKILL)  # no cleanup, maybe in the middle of a write
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    saved = load_checkpoint(run_dir / "checkpoint.pt")["epoch"]  # never half written
+    assert saved % 2 == 0 and saved >= 4
+    again = subprocess.run([sys.executable, "-m", "pccl_agent.train", "--resume", str(run_dir),
+                            "--epochs", str(saved + 3), "--no-progress"],
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert epochs_done(run_dir) == list(range(saved + 3))  # no duplicated or missing epoch

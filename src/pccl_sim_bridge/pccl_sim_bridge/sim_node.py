@@ -44,8 +44,8 @@ IDLE_AFTER_S = 0.5
 class SimArmNode(Node):
     """Serves the arm side of the contract from a simulated UR5e."""
 
-    def __init__(self, namespace: str = "") -> None:
-        super().__init__("sim_node", namespace=namespace)
+    def __init__(self, namespace: str = "", **node_kwargs) -> None:
+        super().__init__("sim_node", namespace=namespace, **node_kwargs)
         self.config: SimConfig = declare_config(self, SimConfig, skip=("urdf_path",))
         idle_hz = self.declare_parameter(
             "idle_publish_hz", 10.0, ParameterDescriptor(dynamic_typing=True)).value
