@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from conftest import next_domain_id
+
 from pccl_agent.ros_interface import AgentRosInterface
 from pccl_msgs_py.contract import JOINT_STATES_TOPIC, PAPER_INITIAL_POSE
 
