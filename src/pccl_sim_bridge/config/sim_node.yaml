@@ -3,7 +3,7 @@
   ros__parameters:
     mode: kinematic            # kinematic (ideal tracking) | dynamic (servos, gravity)
     control_period: 0.6        # s, most simulated time per step
-    timestep: 0.002            # s, physics substep
+    timestep: 0.004            # s, physics substep
     settle_position_tol: 0.001 # rad
     settle_velocity_tol: 0.02  # rad/s
     max_acceleration: 25.0     # rad/s^2, times each move with the velocity limit

@@ -40,8 +40,10 @@ class SimConfig:
     control_period: float = 0.6
     """Most simulated seconds one step may take (s). Must cover a full pi/6 move within the
     velocity and acceleration limits (0.35 s at the defaults) plus settling."""
-    timestep: float = 0.002
-    """Physics substep (s)."""
+    timestep: float = 0.004
+    """Physics substep (s). 4 ms with the implicitfast integrator gave the same settling
+    (within 1e-3 rad on 100 % of random pi/6 steps) and the same velocity peak (2.30 rad/s)
+    as 2 ms, at half the substeps (measured, docs/benchmarks.md)."""
     substeps_per_check: int = 5
     """Substeps run in C between two settle checks; one setpoint update per check."""
     settle_position_tol: float = 1e-3
