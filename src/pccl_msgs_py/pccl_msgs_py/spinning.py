@@ -42,3 +42,35 @@ def spin_until(executor: EventsExecutor, done: Callable[[], bool], timeout_s: fl
             return False
         executor.spin_once(timeout_sec=min(poll_s, remaining))
     return True
+
+
+def run_node(name: str, ros_args: list[str], make_node: Callable[[], Node],
+             startup_errors: tuple[type[Exception], ...],
+             before_spin: Callable[[Node, EventsExecutor], None] | None = None) -> int:
+    """The Jazzy node ``main``: init, build, spin until SIGINT/SIGTERM, always clean up.
+
+    Returns 2 (after printing the reason) when building the node or ``before_spin`` raises
+    one of ``startup_errors`` (an invalid parameter, a missing peer), else 0.
+    """
+    import sys
+
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=[name, *ros_args])
+    node = None
+    try:
+        node = make_node()
+        executor = make_executor(node)
+        if before_spin is not None:
+            before_spin(node, executor)
+        spin_until_shutdown(executor)
+    except startup_errors as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

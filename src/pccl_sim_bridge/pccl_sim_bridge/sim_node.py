@@ -13,11 +13,9 @@ import argparse
 import sys
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -33,7 +31,7 @@ from pccl_msgs_py.conversions import (
 )
 from pccl_msgs_py.params import InvalidParameterError, declare_config, describe_config
 from pccl_msgs_py.qos import LOCKSTEP_QOS, STATUS_QOS
-from pccl_msgs_py.spinning import make_executor, spin_until_shutdown
+from pccl_msgs_py.spinning import run_node
 from pccl_sim_bridge.kinematics import UR5eKinematics
 from pccl_sim_bridge.simulator import SimConfig, StepReport, UR5eSim
 
@@ -152,21 +150,8 @@ def main(args: list[str] | None = None) -> int:
     argv = sys.argv[1:] if args is None else args
     ros_args_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     cli = build_arg_parser().parse_args(argv[:ros_args_at])
-    rclpy.init(args=["sim_node", *argv[ros_args_at:]])
-    node = None
-    try:
-        node = SimArmNode(namespace=cli.namespace)
-        spin_until_shutdown(make_executor(node))
-    except InvalidParameterError as exc:
-        print(f"sim_node: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node("sim_node", argv[ros_args_at:],
+                    lambda: SimArmNode(namespace=cli.namespace), (InvalidParameterError,))
 
 
 if __name__ == "__main__":

@@ -80,11 +80,9 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.service import Service
 from sensor_msgs.msg import JointState
@@ -103,7 +101,7 @@ from pccl_msgs_py.conversions import (
 )
 from pccl_msgs_py.params import InvalidParameterError, declare_config, describe_config
 from pccl_msgs_py.qos import LATCHED_QOS, LOCKSTEP_QOS, SENSOR_QOS, STATUS_QOS
-from pccl_msgs_py.spinning import make_executor, spin_until, spin_until_shutdown
+from pccl_msgs_py.spinning import run_node, spin_until
 from pccl_sim_bridge.kinematics import UR5eKinematics
 from pccl_sim_bridge.ur_bridge_core import (
     DriverStatus,
@@ -620,23 +618,9 @@ def main(args: list[str] | None = None) -> int:
     argv = sys.argv[1:] if args is None else args
     ros_args_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     cli = build_arg_parser().parse_args(argv[:ros_args_at])
-    rclpy.init(args=[NODE_NAME, *argv[ros_args_at:]])
-    node = None
-    try:
-        node = UrBridgeNode(namespace=cli.namespace)
-        executor = make_executor(node)
-        node.wait_until_ready(executor)
-        spin_until_shutdown(executor)
-    except (InvalidParameterError, StartupError) as exc:
-        print(f"{NODE_NAME}: {exc}", file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NODE_NAME, argv[ros_args_at:], lambda: UrBridgeNode(namespace=cli.namespace),
+                    (InvalidParameterError, StartupError),
+                    before_spin=lambda node, executor: node.wait_until_ready(executor))
 
 
 if __name__ == "__main__":
