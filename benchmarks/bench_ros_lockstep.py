@@ -13,7 +13,7 @@ with that stamp are in), in interleaved rounds; the table gives the median round
 ended here (SIGINT, then terminate, then kill).
 
     .venv/bin/python benchmarks/bench_ros_lockstep.py
-    .venv/bin/python benchmarks/bench_ros_lockstep.py --steps 5000 --rounds 10 --domain 78
+    .venv/bin/python benchmarks/bench_ros_lockstep.py --steps 5000 --rounds 10 --domain 13
 """
 
 from __future__ import annotations
@@ -315,7 +315,8 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=10_000, help="timed steps per server")
     ap.add_argument("--rounds", type=int, default=10, help="interleaved rounds")
     ap.add_argument("--warmup", type=int, default=300, help="untimed steps per server first")
-    ap.add_argument("--domain", type=int, default=77, help="private ROS_DOMAIN_ID (0-101)")
+    ap.add_argument("--domain", type=int, default=13,
+                    help="private ROS_DOMAIN_ID (0-101; default 13: the tests use 20-99)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random increments")
     ap.add_argument("--echo-node", metavar="NAMESPACE", default=None,
                     help=argparse.SUPPRESS)  # internal: run the bare echo server

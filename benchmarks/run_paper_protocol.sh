@@ -8,7 +8,8 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 seed="${1:-0}"
 py=.venv/bin/python
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+# Domain 7 by default: the tests use 20-99 (tests/conftest.py), a shared domain cross-talks.
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-7}"
 for transport in inproc ros; do
   dir="runs/paper-dense-pccl-${transport}-s${seed}"
   if [ -f "$dir/summary.json" ]; then echo "$dir done"; continue; fi

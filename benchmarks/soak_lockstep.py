@@ -35,7 +35,8 @@ def main() -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--reset-every", type=int, default=1000)
-    parser.add_argument("--domain", type=int, default=97)
+    parser.add_argument("--domain", type=int, default=11,
+                        help="ROS domain (default 11: the tests use 20-99)")
     args = parser.parse_args()
     os.environ["ROS_DOMAIN_ID"] = str(args.domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

@@ -18,6 +18,9 @@ import pytest
 
 DATA_DIR = Path(__file__).parent / "data"
 _DOMAIN_BASE = 20 + (os.getpid() % 8) * 10  # 20..99: spreads concurrent pytest sessions
+# Domains 0-19 and 100-101 are left to long runs and benchmarks (benchmarks/ default to
+# 7 and 11): a test sharing a domain with a training run cross-talks with it (measured: a
+# test's fake UR driver flooded a training agent's joint_states and cost it one episode).
 _domains = itertools.count()
 
 

@@ -20,7 +20,11 @@ Parameters ``program_running``, ``speed_scaling`` and ``tracking_offset`` (rad a
 trajectory goal: an arm that stops short, e.g. blocked) can be changed while it runs (also with
 ``set_program_running`` / ``set_speed_scaling``); ``joint_names`` replaces the published names
 (to play a robot that is not a UR arm). Everything received is kept in ``trajectories`` and
-``forward_commands`` for tests to inspect.
+``forward_commands`` for tests to inspect, and each trajectory it follows in ``moves``
+(``Move``: when it arrived, from where, to which goal, over how long, and when the goal was
+reached): facts to test timing against instead of the test's own wall clock. A move's progress
+counts from the moment its trajectory arrived, never from before, and a tick advances it by at
+most 0.1 s, so under load the fake arm can only be slower than commanded, never faster.
 
 Run it alone: ``python tests/fake_ur_driver.py --ros-args -p speed_scaling:=50.0``, or import
 ``FakeUrDriver`` and add it to a test's executor (its timer only runs while that is spun).
@@ -31,6 +35,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import rclpy
@@ -60,6 +65,17 @@ LATCHED_DRIVER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 def _duration_s(duration) -> float:
     return duration.sec + duration.nanosec * 1e-9
+
+
+@dataclass
+class Move:
+    """One trajectory the fake followed (JOINT_NAMES order, monotonic seconds)."""
+
+    received: float
+    start: np.ndarray  # where the arm was when it arrived
+    goal: np.ndarray  # its last point, tracking_offset added
+    duration: float  # that point's time_from_start (robot time)
+    reached: float | None = None  # when the arm got there; None while moving or if cut off
 
 
 class FakeUrDriver(Node):
@@ -99,6 +115,8 @@ class FakeUrDriver(Node):
         self._last_tick = time.monotonic()
         self.trajectories: list[tuple[float, JointTrajectory]] = []
         self.forward_commands: list[tuple[float, list[float]]] = []
+        self.moves: list[Move] = []
+        self._move: Move | None = None  # the one being followed
 
         traj = gp("trajectory_controller").value
         fwd = gp("forward_controller").value
@@ -152,9 +170,11 @@ class FakeUrDriver(Node):
         self._start = self.q.copy()
         self._goal = self.q.copy()
         self._duration = self._progress = 0.0
+        self._move = None
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
-        self.trajectories.append((time.monotonic(), msg))
+        now = time.monotonic()
+        self.trajectories.append((now, msg))
         if not self.program_running:
             self.get_logger().warning("program not running: trajectory ignored")
             return
@@ -173,14 +193,19 @@ class FakeUrDriver(Node):
         self._goal = goal
         self._duration = _duration_s(point.time_from_start)
         self._progress = 0.0
+        self._last_tick = now  # the move's clock starts now, not at the previous tick
+        self._move = Move(now, self._start.copy(), goal.copy(), self._duration)
+        self.moves.append(self._move)
         if self._duration <= 0:
             self.q = goal.copy()
+            self._move.reached = now
 
     def _on_forward(self, msg: Float64MultiArray) -> None:
         self.forward_commands.append((time.monotonic(), list(msg.data)))
         if not self.program_running or len(msg.data) != NUM_JOINTS:
             return
         goal = np.array(msg.data, dtype=np.float64)
+        self._move = None
         self._start = self.q.copy()
         self._goal = goal
         self._duration = float(np.max(np.abs(goal - self.q) / MAX_JOINT_VELOCITY))
@@ -202,6 +227,8 @@ class FakeUrDriver(Node):
                 self._velocity = (self._goal - self._start) / self._duration * fraction
             else:
                 self.q = self._goal.copy()
+                if self._move is not None:
+                    self._move.reached = now
         msg = JointState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.name = list(self.joint_names)

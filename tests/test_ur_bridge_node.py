@@ -7,10 +7,24 @@ same contract client the sim is tested with). The fake follows each trajectory e
 expected answers are the core's ``SafetyEnvelope`` predictions, to the bit. Moves are made fast
 (3 rad/s) so the whole file stays within seconds; idle publishing is off, so every
 ``joint_states`` message is an answer.
+
+Isolation: a test's domain is one of a window of ten (conftest) that other graphs on the machine
+may also use (a training run's sim_node publishes ``/joint_states``), so the fake driver and the
+bridge live under names unique to this test process: the bridge never hears another arm's
+``joint_states`` and the fake never talks to anyone else's agent.
+
+Timing under load (CI: two cores, other jobs): the fake driver and the client share this
+process, so it can stall. Timing claims are measured against what the fake recorded
+(``FakeUrDriver.moves``: when a trajectory arrived, from where, when its goal was reached) and
+against physical lower bounds (a move, a watchdog or a timeout cannot end early); upper bounds
+are generous, since load only slows things down. Waits are for events, not fixed sleeps, where
+the event is observable.
 """
 
 from __future__ import annotations
 
+import os
+import re
 import subprocess
 import time
 
@@ -32,12 +46,16 @@ from pccl_sim_bridge.ur_bridge_core import SafetyEnvelope, UrBridgeConfig, move_
 pytestmark = pytest.mark.ros
 
 MODULE = "pccl_sim_bridge.ur_bridge_node"
-NS = "/pccl_arm"
+NS = f"/pccl_arm_{os.getpid()}"
+DRIVER_NS = f"/fake_ur_{os.getpid()}"
+"""Names no other graph on a shared domain uses (see the module docstring)."""
 SPEED, ACCEL = 3.0, 60.0
-FAST = ("-p", f"max_joint_speed:={SPEED}", "-p", f"max_joint_acceleration:={ACCEL}",
-        "-p", "idle_publish_hz:=0.0", "-p", "state_timeout_s:=2.0")
+FAST = ("-p", f"driver_namespace:={DRIVER_NS}",
+        "-p", f"max_joint_speed:={SPEED}", "-p", f"max_joint_acceleration:={ACCEL}",
+        "-p", "idle_publish_hz:=0.0", "-p", "state_timeout_s:=2.0",
+        "-p", "speed_scaling_timeout_s:=2.0")
 """Fast moves, no idle states; a test process stalled by a loaded machine (the fake driver
-runs in it) must not make the driver's state look stale."""
+runs in it) must not make the driver's state (joints, speed scaling) look stale."""
 SETTLE_S = 0.5
 """Time for the bridge to see a change of the fake driver's state (latched or 200 Hz)."""
 ANSWER_TIMEOUT_S = 5.0
@@ -54,7 +72,7 @@ class BridgeClient(SimClient):
 
     def __init__(self, proc: subprocess.Popen, fake_params: dict) -> None:
         super().__init__(proc, NS)
-        self.fake = FakeUrDriver(context=self.context, **fake_params)
+        self.fake = FakeUrDriver(namespace=DRIVER_NS, context=self.context, **fake_params)
         self.executor.add_node(self.fake)
 
     def close(self) -> None:
@@ -114,6 +132,16 @@ def last_trajectory_point(client: BridgeClient):
     return msg, msg.points[0]
 
 
+def seconds(duration) -> float:
+    return duration.sec + duration.nanosec * 1e-9
+
+
+def wait_until_at_rest(client: BridgeClient, what: str, timeout: float = 5.0) -> np.ndarray:
+    """Spin until the fake arm has finished its move; its position."""
+    client.spin_until(lambda: not client.fake.moving, what, timeout)
+    return client.fake.position
+
+
 def test_lockstep_limits_workspace_and_refusals(start_bridge) -> None:
     initial = Q0.copy()
     initial[0] = -3.0  # shoulder_pan 0.14 rad from the bridge's -pi: the walk clamps there
@@ -134,7 +162,7 @@ def test_lockstep_limits_workspace_and_refusals(start_bridge) -> None:
     assert list(msg.joint_names) == list(JOINT_NAMES)
     np.testing.assert_array_equal(point.positions, initial)
     np.testing.assert_array_equal(point.velocities, np.zeros(6))
-    duration = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
+    duration = seconds(point.time_from_start)
     assert duration == pytest.approx(move_duration(initial - start, SPEED, ACCEL), abs=1e-9)
     client.spin_until(lambda: len(client.joints) > 0, "the reset's joint_states", 5.0)
     np.testing.assert_array_equal(joint_positions_from_msg(client.joints[-1]), initial)
@@ -224,21 +252,34 @@ def test_program_not_running_and_speed_scaling(start_bridge) -> None:
     t0 = time.monotonic()
     js, ps = client.step(increment)
     elapsed = time.monotonic() - t0
-    q = check_answer(js, ps, q + increment, atol=0.0)
-    assert elapsed >= 1.8 * duration, (elapsed, duration)
+    q = check_answer(js, ps, q + increment, atol=0.0)  # exact: the arm was there, at rest
+    _, point = last_trajectory_point(client)  # robot time: the controller stretches it
+    assert seconds(point.time_from_start) == pytest.approx(duration, abs=1e-9)
+    move = client.fake.moves[-1]
+    assert move.reached is not None
+    assert move.reached - move.received >= 2 * duration - 1e-9, (move, duration)
+    assert elapsed >= 2 * duration - 1e-9, (elapsed, duration)  # sent before, answered after
 
     # The program stopping mid-move ends the step: measured state, a warning, no stop sent.
     client.fake.set_speed_scaling(10.0)
     client.spin_for(SETTLE_S)
     n_status, n_traj = len(client.status), len(client.fake.trajectories)
     stamp = client.send(-increment)
-    client.spin_until(lambda: len(client.fake.trajectories) > n_traj, "the trajectory", 5.0)
-    client.spin_for(0.5)
+    # A fifth of the way (~0.5 s at 10 %; the fake cannot jump ahead), a moment for the
+    # bridge to see it, then the program stops.
+    client.spin_until(lambda: q[0] - client.fake.position[0] >= 0.1, "the arm on its way", 5.0)
+    client.spin_for(0.1)
     client.fake.set_program_running(False)
+    stopped_at = client.fake.position  # the robot stops where it is
+    move = client.fake.moves[-1]
+    assert len(client.fake.trajectories) == n_traj + 1 and move.reached is None, move
     found = client.answer(stamp)
     assert found is not None
     moved = joint_positions_from_msg(found[0])
-    assert 0.0 < q[0] - moved[0] < 0.4, moved  # on its way, far from the target
+    # A measured state on the way: past the start, no further than where the arm stopped,
+    # which is short of the target.
+    assert q[0] > moved[0] >= stopped_at[0] > move.goal[0], (moved, stopped_at, move.goal)
+    np.testing.assert_array_equal(moved[1:], q[1:])
     status = new_status(client, n_status, stamp)
     values = {kv.key: kv.value for kv in status.values}
     assert "program stopped" in status.message and values["moved"] == "true"
@@ -248,20 +289,27 @@ def test_program_not_running_and_speed_scaling(start_bridge) -> None:
 
 
 def test_watchdog_and_arrival_timeout_stop_the_arm(start_bridge) -> None:
-    client = start_bridge("-p", "watchdog_timeout_s:=1.0", "-p", "settle_timeout_s:=0.3")
+    # The blocked move below times out after 0.1 + settle_s robot-s, well before the watchdog;
+    # settle_s leaves the fake arm (in this process, which may stall) ample time to settle.
+    watchdog_s, settle_s = 2.0, 1.0
+    client = start_bridge("-p", f"watchdog_timeout_s:={watchdog_s}",
+                          "-p", f"settle_timeout_s:={settle_s}")
     assert client.call_reset().success
-    client.fake.set_speed_scaling(10.0)  # a 0.25 s move now takes 2.5 s
+    client.fake.set_speed_scaling(5.0)  # a 0.25 s move now takes 5 s: the watchdog is first
     client.spin_for(SETTLE_S)
     n_status, n_traj = len(client.status), len(client.fake.trajectories)
     increment = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
     t0 = time.monotonic()
     stamp = client.send(increment)  # ... and then the agent says nothing more
-    found = client.answer(stamp, timeout=5.0)
+    found = client.answer(stamp, timeout=ANSWER_TIMEOUT_S)
     elapsed = time.monotonic() - t0
     assert found is not None, "no answer after the watchdog"
-    assert 0.9 <= elapsed <= 3.0, elapsed
     status = new_status(client, n_status, stamp)
-    assert "watchdog" in status.message and "stopped" in status.message
+    assert "watchdog" in status.message and "stopped" in status.message, status.message
+    # Not before the agent was silent for watchdog_timeout_s, counted from the bridge's receipt
+    # of the command (after t0); the silence the bridge reports fits inside what we saw.
+    silent = float(re.search(r"no command for ([0-9.]+) s", status.message).group(1))
+    assert watchdog_s <= silent <= elapsed + 0.005 and elapsed > watchdog_s, (silent, elapsed)
     # The stop: one more trajectory, holding the position the arm had when it fired.
     client.spin_until(lambda: len(client.fake.trajectories) >= n_traj + 2, "the stop", 5.0)
     assert len(client.fake.trajectories) == n_traj + 2
@@ -269,33 +317,47 @@ def test_watchdog_and_arrival_timeout_stop_the_arm(start_bridge) -> None:
     answered = joint_positions_from_msg(found[0])
     np.testing.assert_allclose(hold.positions, answered, atol=1e-12)
     np.testing.assert_array_equal(hold.velocities, np.zeros(6))
-    assert 0.0 < answered[0] - Q0[0] < 0.45, answered  # stopped short of +0.5
-    client.spin_for(0.6)
-    assert abs(client.fake.position[0] - answered[0]) < 0.03, "the arm kept going"
+    assert seconds(hold.time_from_start) == pytest.approx(UrBridgeConfig().stop_duration_s)
+    move, stop = client.fake.moves[-2:]
+    assert move.reached is None, "the move was over before the watchdog fired"
+    assert stop.received - t0 > watchdog_s
+    # Stopped short of +0.5: the arm had moved, and the hold is no further than where the stop
+    # found it, short of the target.
+    assert move.start[0] < answered[0] <= stop.start[0] < move.goal[0], (answered, stop.start)
+    # The arm does not keep going: it comes to rest on the hold (at full speed, to be quick).
+    client.fake.set_speed_scaling(100.0)
+    here = wait_until_at_rest(client, "the arm to come to rest on the hold")
+    np.testing.assert_allclose(here, answered, rtol=0, atol=1e-12)
+    client.spin_for(SETTLE_S)  # the bridge sees 100 %
+    assert len(client.fake.trajectories) == n_traj + 2
 
     # The next step starts from where the arm stopped, not from the abandoned target.
-    client.fake.set_speed_scaling(100.0)
-    client.spin_for(SETTLE_S)
-    here = client.fake.position
     js, ps = client.step(np.full(6, 0.05))
     here = check_answer(js, ps, here + 0.05, atol=0.0)
 
     # An arm that stops short (blocked, a payload): a timeout, reported, and a stop.
     client.fake.set_parameters([Parameter("tracking_offset", value=-0.01)])
-    n_status, n_traj = len(client.status), len(client.fake.trajectories)
+    n_status, n_traj, n_moves = (len(client.status), len(client.fake.trajectories),
+                                 len(client.fake.moves))
+    duration = move_duration(np.full(6, 0.1), SPEED, ACCEL)
     t0 = time.monotonic()
     stamp = client.send(np.full(6, 0.1))
-    found = client.answer(stamp)
+    found = client.answer(stamp, timeout=duration + settle_s + 4.0)
     elapsed = time.monotonic() - t0
     assert found is not None
-    duration = move_duration(np.full(6, 0.1), SPEED, ACCEL)
-    assert duration + 0.3 - 0.05 <= elapsed <= duration + 4.0, (elapsed, duration)
+    # Not before duration + settle_timeout_s of robot time (the bridge's clock may start a few
+    # 10 ms control periods early); later under load.
+    assert duration + settle_s - 0.05 <= elapsed, (elapsed, duration)
+    move = client.fake.moves[n_moves]
+    assert move.reached is not None  # the arm settled short of the target long before
+    np.testing.assert_allclose(move.goal, here + 0.09, rtol=0, atol=1e-12)
     np.testing.assert_allclose(joint_positions_from_msg(found[0]), here + 0.09, atol=1e-9)
     status = new_status(client, n_status, stamp)
     assert "not within 0.002 rad of the target" in status.message, status.message
     assert {kv.key: kv.value for kv in status.values}["reached"] == "false"
     client.spin_until(lambda: len(client.fake.trajectories) >= n_traj + 2, "the stop", 5.0)
     assert len(client.fake.trajectories) == n_traj + 2  # the move and the stop
+    assert client.fake.moves[-1].received - t0 >= duration + settle_s - 0.05
 
 
 def test_dry_run_sends_nothing_and_answers_the_measured_state(start_bridge, node_processes
@@ -326,7 +388,9 @@ def test_forward_position_streams_bounded_setpoints(start_bridge) -> None:
     assert jumps <= 1.5 * SPEED * 0.05, jumps  # no jumps: a cubic streamed at ~100 Hz
     js, ps = client.step(np.full(6, 0.2))
     check_answer(js, ps, Q0 + 0.2, atol=UrBridgeConfig().goal_tolerance)  # "once there"
-    client.spin_for(0.2)
+    client.spin_until(lambda: np.allclose(client.fake.position, Q0 + 0.2, rtol=0, atol=1e-12),
+                      "the arm on the last setpoint", 5.0)
+    client.spin_for(0.1)
     np.testing.assert_allclose(client.fake.position, Q0 + 0.2, atol=1e-12)  # rests on it
 
 
@@ -335,13 +399,15 @@ def test_refuses_to_start(ros_domain, node_processes) -> None:
     parameter: each exits with code 2 naming the problem (processes run in parallel)."""
     context = Context()
     rclpy.init(context=context)
-    fake = FakeUrDriver(context=context, joint_names=[f"joint_{i}" for i in range(1, 7)])
+    fake = FakeUrDriver(namespace=DRIVER_NS, context=context,
+                        joint_names=[f"joint_{i}" for i in range(1, 7)])
     executor = make_executor(fake, context=context)
     cases = {
         "resolves to '/joint_states'": ("--ros-args",),
         "remapped onto the driver's topic": ("--namespace", "/e", "--ros-args", "-r",
                                              "joint_states:=/joint_states"),
-        "not a UR arm's six joints": ("--namespace", "/b", "--ros-args"),
+        "not a UR arm's six joints": ("--namespace", "/b", "--ros-args",
+                                      "-p", f"driver_namespace:={DRIVER_NS}"),
         "no joint_states from the driver on /nobody/joint_states": (
             "--namespace", "/c", "--ros-args", "-p", "driver_namespace:=/nobody",
             "-p", "startup_timeout_s:=2.0"),
