@@ -63,6 +63,17 @@ def increment_from_msg(msg: JointState) -> np.ndarray:
     return order_by_name(list(msg.name), list(msg.position), "pccl/joint_increment")
 
 
+def command_increment(msg: JointState, last_stamp_ns: int) -> np.ndarray:
+    """The increment of a ``pccl/joint_increment`` command that an arm may apply: valid by
+    ``increment_from_msg`` and stamped after the last accepted command (lockstep)."""
+    increment = increment_from_msg(msg)
+    stamp_ns = stamp_to_ns(msg.header.stamp)
+    if stamp_ns <= last_stamp_ns:
+        raise ContractError(f"stale or repeated stamp {stamp_ns} ns (last accepted "
+                            f"{last_stamp_ns} ns): every command needs a newer stamp")
+    return increment
+
+
 def pose_msg(position: np.ndarray, quat_xyzw: np.ndarray, stamp: Time,
              frame_id: str = BASE_FRAME) -> PoseStamped:
     """A PoseStamped from a position (3,) m and a unit quaternion (4,) in xyzw order."""

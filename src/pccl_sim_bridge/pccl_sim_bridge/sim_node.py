@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 from pccl_msgs_py import contract
 from pccl_msgs_py.contract import ContractError
 from pccl_msgs_py.conversions import (
-    increment_from_msg,
+    command_increment,
     joint_state_msg,
     ns_to_stamp,
     pose_msg,
@@ -76,13 +76,9 @@ class SimArmNode(Node):
     def _on_increment(self, msg: JointState) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
         try:
-            increment = increment_from_msg(msg)
+            increment = command_increment(msg, self._last_stamp_ns)
         except ContractError as exc:
             self._refuse(stamp_ns, str(exc))
-            return
-        if stamp_ns <= self._last_stamp_ns:
-            self._refuse(stamp_ns, f"stale or repeated stamp {stamp_ns} ns (last accepted "
-                                   f"{self._last_stamp_ns} ns): every command needs a newer stamp")
             return
         self._last_stamp_ns = stamp_ns
         self._last_command_time = time.monotonic()

@@ -93,7 +93,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from pccl_msgs_py import contract
 from pccl_msgs_py.contract import JOINT_NAMES, NUM_JOINTS, ContractError
 from pccl_msgs_py.conversions import (
-    increment_from_msg,
+    command_increment,
     joint_state_msg,
     ns_to_stamp,
     pose_msg,
@@ -361,13 +361,9 @@ class UrBridgeNode(Node):
         cfg = self.config
         stamp_ns = stamp_to_ns(msg.header.stamp)
         try:
-            increment = increment_from_msg(msg)
+            increment = command_increment(msg, self._last_stamp_ns)
         except ContractError as exc:
             self._refuse(stamp_ns, str(exc))
-            return
-        if stamp_ns <= self._last_stamp_ns:
-            self._refuse(stamp_ns, f"stale or repeated stamp {stamp_ns} ns (last accepted "
-                                   f"{self._last_stamp_ns} ns): every command needs a newer stamp")
             return
         if self._motion is not None:
             self._refuse(stamp_ns, f"busy: {self._motion.describe()} is still executing (lockstep:"
