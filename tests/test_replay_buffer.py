@@ -195,7 +195,6 @@ def test_nbytes_for_paper_layout() -> None:
     assert ReplayBuffer(10, paper, seed=0).nbytes == 10 * 46 * 4
 
 
-@pytest.mark.skipif(not os.path.exists("/proc/self/statm"), reason="needs Linux /proc")
 def test_big_buffer_commits_pages_lazily() -> None:
     """A 5e6-transition buffer (920 MB when full) costs almost nothing until written."""
 
