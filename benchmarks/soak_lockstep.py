@@ -35,6 +35,8 @@ def main() -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("--reset-every", type=int, default=1000)
+    parser.add_argument("--rss-every", type=int, default=100_000,
+                        help="print both RSS every this many steps (warm-up vs leak)")
     parser.add_argument("--domain", type=int, default=11,
                         help="ROS domain (default 11: the tests use 20-99)")
     args = parser.parse_args()
@@ -56,6 +58,10 @@ def main() -> int:
         rss_start = (rss_mib(os.getpid()), rss_mib(sim.pid))
         t0 = time.perf_counter()
         for i in range(args.steps):
+            if i % args.rss_every == 0:
+                print(f"step {i:>9,}  agent {rss_mib(os.getpid()):7.1f} MiB  sim_node "
+                      f"{rss_mib(sim.pid):7.1f} MiB  {time.perf_counter() - t0:7.0f} s",
+                      flush=True)
             if i % args.reset_every == 0 and i:
                 arm.reset()
                 expected = np.asarray(PAPER_INITIAL_POSE, dtype=float)

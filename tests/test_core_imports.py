@@ -57,6 +57,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.policy",
     "pccl_agent.goal_validation",
     "pccl_agent.reacher",
+    "pccl_agent.experiments",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
 

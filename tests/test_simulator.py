@@ -256,6 +256,26 @@ def test_dynamic_settles_where_kinematic_goes() -> None:
         assert np.max(np.abs(rd.position - rk.position)) <= tol + 1e-6
 
 
+def test_actuation_delay_holds_the_previous_command_then_moves() -> None:
+    delay = 0.05
+    plain = UR5eSim(SimConfig(mode="dynamic"))
+    late = UR5eSim(SimConfig(mode="dynamic", actuation_delay_s=delay))
+    increment = np.array([0.3, -0.2, 0.1, 0.2, -0.3, 0.25])
+    a, b = plain.step(increment), late.step(increment)
+    assert a.settled and b.settled
+    # Same motion, shifted by the dead time (to the settle-check granularity of 20 ms).
+    chunk = late.config.substeps_per_check * late.config.timestep
+    assert a.sim_time + delay - chunk <= b.sim_time <= a.sim_time + delay + chunk
+    np.testing.assert_allclose(a.position, b.position, atol=2 * late.config.settle_position_tol)
+    # During the dead time nothing moves: a step budget shorter than the delay ends unmoved.
+    frozen = UR5eSim(SimConfig(mode="dynamic", actuation_delay_s=0.2, control_period=0.6))
+    start = frozen.joint_positions
+    frozen.config.control_period = 0.1  # less than the delay (bypasses validation on purpose)
+    report = frozen.step(increment)
+    assert not report.settled
+    np.testing.assert_allclose(report.position, start, atol=1e-4)
+
+
 def test_dynamic_zero_increment_holds_still() -> None:
     sim = UR5eSim(SimConfig(mode="dynamic"))
     q0 = sim.joint_positions
@@ -362,6 +382,9 @@ INVALID_CONFIGS = [
     ("armature", {"armature": -0.1}),
     ("position_noise_std", {"position_noise_std": -0.1}),
     ("position_noise_std", {"position_noise_std": float("nan")}),
+    ("actuation_delay_s", {"actuation_delay_s": -0.01}),
+    ("actuation_delay_s", {"actuation_delay_s": float("inf")}),
+    ("control_period", {"actuation_delay_s": 0.3}),  # delay + a full move > 0.6 s
     ("initial_pose", {"initial_pose": (0.0, 0.0, 4.0, 0.0, 0.0, 0.0)}),
     ("initial_pose", {"initial_pose": (0.0, 0.0, 0.0, 0.0, 0.0, 7.0)}),
     ("initial_pose", {"initial_pose": (0.0,) * 5}),

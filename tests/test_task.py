@@ -172,11 +172,24 @@ def test_coupling_sets_wrist_1_from_shoulder_lift_and_elbow() -> None:
                                action[[0, 1, 2, 4, 5]] * MAX_STEP_RAD)
 
 
+def test_action_power_keeps_full_steps_and_refines_small_actions() -> None:
+    task = ReachTask(TaskConfig(wrist_coupling=False, action_power=3.0))
+    action = np.array([1.0, -1.0, 0.5, -0.1, 0.0, 2.0])
+    increment = task.action_to_increment(action, np.zeros(6))
+    np.testing.assert_allclose(
+        increment, np.array([1.0, -1.0, 0.125, -0.001, 0.0, 1.0]) * MAX_STEP_RAD, atol=1e-15)
+    linear = ReachTask(TaskConfig(wrist_coupling=False))
+    np.testing.assert_allclose(linear.action_to_increment(action, np.zeros(6)),
+                               np.clip(action, -1, 1) * MAX_STEP_RAD)
+
+
 def test_invalid_task_config_names_the_field() -> None:
     for kwargs, name in (({"reward": "shaped"}, "reward"),
                          ({"encoding": "euler"}, "encoding"),
                          ({"position_weight": 0.7}, "position_weight"),
                          ({"max_steps": 0}, "max_steps"),
-                         ({"action_scale": 1.0}, "action_scale")):
+                         ({"action_scale": 1.0}, "action_scale"),
+                         ({"action_power": 0.5}, "action_power"),
+                         ({"action_power": float("nan")}, "action_power")):
         with pytest.raises(ValueError, match=name):
             ReachTask(TaskConfig(**kwargs))

@@ -91,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulator mode (default: the run's train.arm_mode)")
     p.add_argument("--position-noise-std", type=float, default=0.0, metavar="RAD",
                    help="Gaussian noise on the reported joint angles (default 0)")
+    p.add_argument("--actuation-delay", type=float, default=0.0, metavar="S",
+                   help="dynamic arm: dead time before each command moves (default 0)")
     p.add_argument("--seed", type=int, default=0,
                    help="goal seed (default 0); the run's seed gives the trainer's eval goals")
     p.add_argument("--json", metavar="OUT.json", help="also write the results as JSON")
@@ -153,6 +155,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--episodes must be >= 1, got {args.episodes}")
     if not (math.isfinite(args.position_noise_std) and args.position_noise_std >= 0):
         return fail(f"--position-noise-std must be >= 0, got {args.position_noise_std}")
+    if not (math.isfinite(args.actuation_delay) and 0 <= args.actuation_delay <= 1.0):
+        return fail(f"--actuation-delay must be in [0, 1] s, got {args.actuation_delay}")
 
     # Heavy imports (torch, pinocchio, mujoco) only after the arguments are known good.
     from pccl_agent.policy import load_policy
@@ -174,8 +178,11 @@ def main(argv: list[str] | None = None) -> int:
     kinematics = UR5eKinematics()
     sampler = GoalSampler(config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
     goals = [sampler.sample() for _ in range(args.episodes)]
-    arm = InProcessArm(SimConfig(mode=arm_mode, position_noise_std=args.position_noise_std,
-                                 seed=seeds_for(args.seed)["sim"]), kinematics)
+    sim_config = SimConfig(mode=arm_mode, position_noise_std=args.position_noise_std,
+                           actuation_delay_s=args.actuation_delay,
+                           seed=seeds_for(args.seed)["sim"])
+    sim_config.control_period += args.actuation_delay  # the delay must not cut moves short
+    arm = InProcessArm(sim_config, kinematics)
     t0 = time.perf_counter()
     try:
         rungs = evaluate_policy(policy, goals, arm, epsilons)
@@ -187,7 +194,8 @@ def main(argv: list[str] | None = None) -> int:
           f"{config.final_precision:g}, reward {config.task.reward}, encoding "
           f"{config.task.encoding})")
     print(f"{args.episodes} goals (seed {args.seed}), arm {arm_mode}, joint noise "
-          f"{args.position_noise_std:g} rad, greedy policy; * = --epsilon (default e_m)")
+          f"{args.position_noise_std:g} rad, actuation delay {args.actuation_delay:g} s, "
+          f"greedy policy; * = --epsilon (default e_m)")
     print(format_table(rungs, headline))
     if args.json:
         report = {
@@ -197,6 +205,7 @@ def main(argv: list[str] | None = None) -> int:
             "seed": args.seed,
             "arm_mode": arm_mode,
             "position_noise_std": args.position_noise_std,
+            "actuation_delay_s": args.actuation_delay,
             "final_precision": config.final_precision,
             "epsilon": headline,
             "reward": config.task.reward,

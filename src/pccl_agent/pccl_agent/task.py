@@ -52,6 +52,10 @@ class TaskConfig:
     """wrist_1 follows shoulder_lift and elbow (the paper's action equation)."""
     action_scale: float = MAX_STEP_RAD
     """Joint change (rad) of an action of 1; the paper's pi/6."""
+    action_power: float = 1.0
+    """Increment = action_scale * sign(a) * |a| ** action_power. 1 is the paper's linear
+    map; 3 keeps full pi/6 steps at |a| = 1 but makes small actions (and the exploration
+    noise around them) much finer near the goal: 0.1 -> 0.5 mrad instead of 52 mrad."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -70,6 +74,8 @@ class TaskConfig:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
         if not (0 < self.action_scale <= MAX_STEP_RAD + 1e-12):
             raise ValueError(f"action_scale must be in (0, pi/6], got {self.action_scale}")
+        if not (math.isfinite(self.action_power) and 1.0 <= self.action_power <= 5.0):
+            raise ValueError(f"action_power must be in [1, 5], got {self.action_power}")
 
 
 class ReachTask:
@@ -167,6 +173,8 @@ class ReachTask:
         """
         scale = self.config.action_scale
         increment = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
+        if self.config.action_power != 1.0:
+            increment = np.sign(increment) * np.abs(increment) ** self.config.action_power
         increment *= scale
         if self.config.wrist_coupling:
             lift = min(max(joints[1] + increment[1], _LIMITS[1][0]), _LIMITS[1][1])

@@ -66,6 +66,10 @@ class SimConfig:
     """Largest joint change per step (rad); bigger increments are clamped to it."""
     position_noise_std: float = 0.0
     """Std of Gaussian noise added to reported joint positions (rad); 0 = exact."""
+    actuation_delay_s: float = 0.0
+    """Dynamic mode: dead time (s) between a command and the start of its motion, during
+    which the servos keep the previous command, as a real controller's latency. It counts
+    against control_period."""
     seed: int = 0
     """Seed of the simulator's own randomness (sensor noise)."""
     urdf_path: str = ""
@@ -83,10 +87,14 @@ class SimConfig:
         if not (math.isfinite(self.max_acceleration) and self.max_acceleration > 0):
             raise ValueError(f"max_acceleration must be > 0, got {self.max_acceleration}")
         min_period = move_duration(np.full(NUM_JOINTS, self.max_step), self.max_acceleration)
+        if not (math.isfinite(self.actuation_delay_s) and 0 <= self.actuation_delay_s <= 1.0):
+            raise ValueError(f"actuation_delay_s must be in [0, 1], got {self.actuation_delay_s}")
+        min_period += self.actuation_delay_s
         if not (math.isfinite(self.control_period) and self.control_period >= min_period):
             raise ValueError(
-                f"control_period must be >= {min_period:.4f} s (a full max_step move within "
-                f"the velocity and acceleration limits), got {self.control_period}")
+                f"control_period must be >= {min_period:.4f} s (actuation delay plus a full "
+                f"max_step move within the velocity and acceleration limits), got "
+                f"{self.control_period}")
         if self.substeps_per_check < 1:
             raise ValueError(f"substeps_per_check must be >= 1, got {self.substeps_per_check}")
         if not (self.settle_position_tol > 0 and self.settle_velocity_tol > 0):
@@ -196,9 +204,12 @@ class UR5eSim:
         n_chunks = max(1, math.ceil(cfg.control_period / chunk_dt - 1e-9))
         delta = goal - start
         duration = move_duration(delta, cfg.max_acceleration)
+        delay = cfg.actuation_delay_s
         for k in range(1, n_chunks + 1):
-            t = k * chunk_dt
-            if t < duration:
+            t = k * chunk_dt - delay  # time since the motion started
+            if t <= 0:
+                pass  # dead time: the servos still hold the previous command
+            elif t < duration:
                 s = t / duration
                 position = start + delta * (3.0 * s**2 - 2.0 * s**3)
                 velocity = delta * (6.0 * s - 6.0 * s**2) / duration
@@ -209,7 +220,7 @@ class UR5eSim:
                 d.ctrl[:] = goal
             mujoco.mj_step(m, d, nstep=chunk)
             if t >= duration and self._settled(goal):
-                return True, t
+                return True, k * chunk_dt
         return False, n_chunks * chunk_dt
 
     def _settled(self, goal: np.ndarray) -> bool:

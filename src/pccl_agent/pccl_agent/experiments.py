@@ -1,0 +1,301 @@
+"""``experiments``: the paper's grid (reward x method x seeds) and our ablations, then the report.
+
+Every run is one ``train --transport inproc`` process (one core each, ``--jobs`` at a time),
+followed by its final evaluations: the greedy policy on 100 fresh goals at the precision
+ladder 0.01/0.02/0.05/0.10 (and its own e_m), once on the kinematic arm and once on the
+dynamic arm with sensor noise and actuation latency (our stand-in for the paper's real
+robot; see ``REAL_ROBOT_STANDIN``). Finished runs are never redone: a run folder with its
+summary and both evaluations is skipped, one with only a checkpoint is resumed, so the same
+command continues an interrupted grid. ``--quick`` is a ~10 minute first look.
+
+Shortened runs (``--epochs`` below the paper's 3000) scale the curriculum's decay length
+with them (dense 1000 -> epochs/3, sparse 2500 -> 5 epochs/6), so the schedule keeps its
+shape; the report labels such runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pccl_agent.config import PAPER_CURRICULUM
+
+PAPER_EPOCHS = 3000
+METHODS = {"ddpg": "none", "pccl": "pccl"}
+"""Method -> ``train --curriculum``: the multi-goal DDPG baseline at fixed e_m, and PCCL."""
+REWARDS = ("dense", "sparse")
+LADDER = "0.01,0.02,0.05,0.1"
+REAL_ROBOT_STANDIN = {"arm_mode": "dynamic", "position_noise_std": 0.002,
+                      "actuation_delay_s": 0.05}
+"""Table III's 'real' column here: the dynamic arm (servos, gravity, settling), joint
+readings with Gaussian noise of 0.002 rad (about 2 mm at the tool) and a 50 ms dead time
+before each command starts moving. A stand-in, not a real UR5e."""
+EVAL_EPISODES = 100
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run of the grid and the ``train`` arguments that make it."""
+
+    group: str
+    """Row of the report: 'dense/pccl', 'sparse/ddpg', or an ablation's name."""
+    reward: str
+    curriculum: str
+    seed: int
+    epochs: int
+    eval_every: int
+    sets: tuple[str, ...] = ()
+    """Extra ``--set SECTION.FIELD=VALUE`` items (ablations)."""
+
+    @property
+    def name(self) -> str:
+        return f"{self.group.replace('/', '-')}-s{self.seed}"
+
+    def train_args(self, run_dir: Path) -> list[str]:
+        curriculum = PAPER_CURRICULUM[self.reward]
+        decay = max(1, round(curriculum["decay_epochs"] * self.epochs / PAPER_EPOCHS))
+        args = ["--transport", "inproc", "--reward", self.reward,
+                "--curriculum", self.curriculum, "--seed", str(self.seed),
+                "--epochs", str(self.epochs), "--eval-every", str(self.eval_every),
+                "--decay-epochs", str(decay), "--run-dir", str(run_dir), "--no-progress"]
+        for item in self.sets:
+            args += ["--set", item]
+        return args
+
+
+@dataclass
+class Grid:
+    """A named set of runs, written under ``root/<name>``."""
+
+    name: str
+    specs: list[RunSpec] = field(default_factory=list)
+
+
+ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
+    "paper": ("dense", "pccl", ()),
+    "normalize+quat": ("dense", "pccl", ("ddpg.normalize_inputs=true", "task.encoding=quat")),
+    "her-future": ("dense", "pccl", ("replay.her_strategy=future",)),
+    "cubic-action": ("dense", "pccl", ("task.action_power=3.0",)),
+    "utd-4x": ("dense", "pccl", ("ddpg.updates_per_epoch=256",)),
+    "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
+}
+"""Issue 7's rows: name -> (reward, curriculum, --set items); same seeds and goals for all."""
+
+
+def paper_grid(seeds: int, epochs: int, eval_every: int) -> Grid:
+    """Reward {dense, sparse} x method {ddpg, pccl} x seeds 0..seeds-1."""
+    specs = [RunSpec(f"{reward}/{method}", reward, curriculum, seed, epochs, eval_every)
+             for reward in REWARDS for method, curriculum in METHODS.items()
+             for seed in range(seeds)]
+    return Grid("paper" if epochs == PAPER_EPOCHS else f"paper-{epochs}ep", specs)
+
+
+def ablation_grid(seeds: int, epochs: int, eval_every: int,
+                  names: Iterable[str] | None = None) -> Grid:
+    chosen = list(names) if names else list(ABLATIONS)
+    unknown = [n for n in chosen if n not in ABLATIONS]
+    if unknown:
+        raise ValueError(f"unknown ablation(s) {unknown}; known: {sorted(ABLATIONS)}")
+    specs = [RunSpec(name, *ABLATIONS[name][:2], seed, epochs, eval_every, ABLATIONS[name][2])
+             for name in chosen for seed in range(seeds)]
+    return Grid(f"ablations-{epochs}ep", specs)
+
+
+# -- running -------------------------------------------------------------------------------
+def source_commit() -> dict[str, str | bool]:
+    """The git commit of the code these runs execute (and whether it had local changes)."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], check=True,
+                                capture_output=True, text=True).stdout.strip()
+        dirty = bool(subprocess.run(["git", "-C", str(here), "status", "--porcelain",
+                                     "--untracked-files=no"], check=True, capture_output=True,
+                                    text=True).stdout.strip())
+    except (OSError, subprocess.CalledProcessError):
+        return {"commit": "unknown", "dirty": True}
+    return {"commit": commit, "dirty": dirty}
+
+
+def eval_paths(run_dir: Path) -> dict[str, Path]:
+    return {"kinematic": run_dir / "eval_kinematic.json",
+            "standin": run_dir / "eval_real_standin.json"}
+
+
+def is_complete(run_dir: Path) -> bool:
+    return (run_dir / "summary.json").exists() and all(
+        p.exists() for p in eval_paths(run_dir).values())
+
+
+def commands_for(spec: RunSpec, run_dir: Path, eval_episodes: int = EVAL_EPISODES
+                 ) -> list[list[str]]:
+    """The remaining commands of a run: train (fresh or resumed), then each evaluation."""
+    python = [sys.executable, "-m"]
+    commands = []
+    if not (run_dir / "summary.json").exists():
+        if (run_dir / "checkpoint.pt").exists():
+            commands.append([*python, "pccl_agent.train", "--resume", str(run_dir),
+                             "--no-progress"])
+        else:
+            commands.append([*python, "pccl_agent.train", *spec.train_args(run_dir)])
+    evals = eval_paths(run_dir)
+    common = ["--checkpoint", str(run_dir), "--episodes", str(eval_episodes),
+              "--ladder", LADDER, "--seed", str(spec.seed)]
+    if not evals["kinematic"].exists():
+        commands.append([*python, "pccl_agent.evaluate", *common, "--arm-mode", "kinematic",
+                         "--json", str(evals["kinematic"])])
+    if not evals["standin"].exists():
+        s = REAL_ROBOT_STANDIN
+        commands.append([*python, "pccl_agent.evaluate", *common, "--arm-mode", s["arm_mode"],
+                         "--position-noise-std", str(s["position_noise_std"]),
+                         "--actuation-delay", str(s["actuation_delay_s"]),
+                         "--json", str(evals["standin"])])
+    return commands
+
+
+class _Job:
+    """The remaining commands of one run, executed one after another in the background."""
+
+    def __init__(self, spec: RunSpec, run_dir: Path, eval_episodes: int) -> None:
+        self.spec, self.run_dir = spec, run_dir
+        self.pending = commands_for(spec, run_dir, eval_episodes)
+        self.proc: subprocess.Popen | None = None
+        self.failed: str | None = None
+        self.log = None
+
+    def advance(self) -> bool:
+        """Start the next command if the current one ended; False once nothing is left."""
+        if self.proc is not None:
+            code = self.proc.poll()
+            if code is None:
+                return True
+            if code != 0:
+                self.failed = f"{' '.join(self.proc.args[2:4])} exited with code {code}"
+                self.pending.clear()
+            self.proc = None
+        if not self.pending:
+            if self.log is not None:
+                self.log.close()
+            return False
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.log is None:
+            self.log = (self.run_dir / "experiment.log").open("a")
+            provenance = self.run_dir / "provenance.json"
+            if not provenance.exists():  # the commit that started the run
+                provenance.write_text(json.dumps({**source_commit(), "spec": {
+                    "group": self.spec.group, "reward": self.spec.reward,
+                    "curriculum": self.spec.curriculum, "seed": self.spec.seed,
+                    "epochs": self.spec.epochs, "sets": list(self.spec.sets)}}, indent=2))
+        command = self.pending.pop(0)
+        self.log.write(f"$ {' '.join(command)}\n")
+        self.log.flush()
+        env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+        self.proc = subprocess.Popen(command, stdout=self.log, stderr=subprocess.STDOUT,
+                                     env=env)
+        return True
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(30)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+
+
+def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES
+             ) -> list[str]:
+    """Run every unfinished spec, ``jobs`` at a time; return the failures' descriptions."""
+    out = root / grid.name
+    todo = [s for s in grid.specs if not is_complete(out / s.name)]
+    print(f"experiments: {grid.name}: {len(grid.specs)} runs, {len(grid.specs) - len(todo)} "
+          f"already complete, {jobs} at a time, under {out}", flush=True)
+    running: list[_Job] = []
+    failures: list[str] = []
+    t0 = time.monotonic()
+    try:
+        while todo or running:
+            while todo and len(running) < jobs:
+                spec = todo.pop(0)
+                job = _Job(spec, out / spec.name, eval_episodes)
+                print(f"  start {spec.name}", flush=True)
+                if job.advance():
+                    running.append(job)
+            for job in list(running):
+                if not job.advance():
+                    running.remove(job)
+                    status = f"FAILED ({job.failed})" if job.failed else "done"
+                    if job.failed:
+                        failures.append(f"{job.spec.name}: {job.failed}")
+                    print(f"  {status} {job.spec.name} ({time.monotonic() - t0:.0f} s)",
+                          flush=True)
+            time.sleep(0.5)
+    finally:
+        for job in running:
+            job.stop()
+    return failures
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="experiments", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Examples:\n  experiments --quick\n  experiments --seeds 10    # the full grid\n"
+               "  experiments --grid ablations --epochs 600 --seeds 1\n"
+               "Run it again to continue: finished runs are skipped, unfinished ones resumed.")
+    p.add_argument("--grid", choices=("paper", "ablations"), default="paper",
+                   help="the paper's reward x method grid, or issue 7's ablation rows")
+    p.add_argument("--quick", action="store_true",
+                   help="a first look in about 10 minutes: 1 seed, 150 epochs")
+    p.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (paper: 10)")
+    p.add_argument("--epochs", type=int, default=None, help="epochs per run (paper: 3000)")
+    p.add_argument("--eval-every", type=int, default=None,
+                   help="evaluation period in epochs (default: epochs/30, at least 10)")
+    p.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES,
+                   help="goals of each final evaluation (default %(default)s)")
+    p.add_argument("--only", default="", metavar="NAME,...",
+                   help="ablations: only these rows (default all)")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                   help="runs at a time, one process each (default: the CPU count)")
+    p.add_argument("--root", default="runs/experiments", help="where run folders go")
+    p.add_argument("--report", default="docs/results", metavar="DIR",
+                   help="write the report here when done ('' for none)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    seeds = args.seeds or (1 if args.quick else 10)
+    epochs = args.epochs or (150 if args.quick else PAPER_EPOCHS)
+    eval_every = args.eval_every or max(10, epochs // 30)
+    for name, value in (("--seeds", seeds), ("--epochs", epochs), ("--eval-every", eval_every),
+                        ("--jobs", args.jobs), ("--eval-episodes", args.eval_episodes)):
+        if value < 1:
+            print(f"experiments: {name} must be >= 1, got {value}", file=sys.stderr)
+            return 2
+    try:
+        grid = paper_grid(seeds, epochs, eval_every) if args.grid == "paper" else \
+            ablation_grid(seeds, epochs, eval_every,
+                          [n for n in args.only.split(",") if n] or None)
+    except ValueError as exc:
+        print(f"experiments: {exc}", file=sys.stderr)
+        return 2
+    root = Path(args.root)
+    failures = run_grid(grid, root, args.jobs, args.eval_episodes)
+    for failure in failures:
+        print(f"experiments: FAILED {failure}", file=sys.stderr)
+    if args.report:
+        from pccl_agent.report import write_report
+
+        write_report(root, Path(args.report))
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
