@@ -83,7 +83,9 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "normalize+quat": ("dense", "pccl", ("ddpg.normalize_inputs=true", "task.encoding=quat")),
     "her-future": ("dense", "pccl", ("replay.her_strategy=future",)),
     "cubic-action": ("dense", "pccl", ("task.action_power=3.0",)),
+    "action-scale-0.1": ("dense", "pccl", ("task.action_scale=0.1",)),
     "utd-4x": ("dense", "pccl", ("ddpg.updates_per_epoch=256",)),
+    "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
 }
 """Issue 7's rows: name -> (reward, curriculum, --set items); same seeds and goals for all."""
