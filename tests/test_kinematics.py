@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from pathlib import Path
 
 import mujoco
@@ -20,7 +21,7 @@ import numpy as np
 import pytest
 import ur_analytic_ik
 
-from pccl_msgs_py.contract import JOINT_NAMES, POSITION_LIMITS, ContractError
+from pccl_msgs_py.contract import JOINT_NAMES, PAPER_INITIAL_POSE, POSITION_LIMITS, ContractError
 from pccl_sim_bridge.kinematics import HEIGHT_CHECK_FRAMES, UR5eKinematics, canonical_quat_xyzw
 from pccl_sim_bridge.simulator import SimConfig, UR5eSim
 
@@ -177,3 +178,25 @@ def test_mujoco_joint_ranges_are_the_contract(sim: UR5eSim) -> None:
 def test_fk_refuses_invalid_joint_vectors(kin: UR5eKinematics, bad) -> None:
     with pytest.raises(ContractError):
         kin.fk(np.asarray(bad, dtype=np.float64))
+
+
+def _rss_mib() -> float:
+    with open(f"/proc/{os.getpid()}/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmRSS")
+
+
+def test_fk_does_not_leak_memory() -> None:
+    """pin.Quaternion(matrix) leaked ~80 B a call (Pinocchio 4.1.0): sim_node grew 8 MiB per
+    100k steps. 60k FK calls would grow RSS by ~4.6 MiB with that leak; now it stays flat."""
+    kin = UR5eKinematics()
+    q = np.array(PAPER_INITIAL_POSE)
+    for _ in range(20_000):  # warm-up: allocator pools, numpy caches
+        kin.fk(q)
+    before = _rss_mib()
+    for _ in range(60_000):
+        kin.fk(q)
+        canonical_quat_xyzw(np.eye(3))
+    assert _rss_mib() - before < 2.0

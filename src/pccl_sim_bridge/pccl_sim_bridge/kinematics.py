@@ -30,9 +30,17 @@ class Pose:
 
 
 def canonical_quat_xyzw(rotation: np.ndarray) -> np.ndarray:
-    """Unit quaternion (4,) xyzw of a rotation matrix, sign fixed so that qw >= 0."""
-    quat = pin.Quaternion(rotation).coeffs().copy()  # Eigen order: x, y, z, w
+    """Unit quaternion (4,) xyzw of a rotation matrix, sign fixed so that qw >= 0.
+
+    Not ``pin.Quaternion(rotation)``: in Pinocchio 4.1.0 that constructor leaks ~80 bytes a
+    call (measured: +7.7 MiB per 100k calls, which made sim_node grow 8 MiB per 100k
+    steps); ``SE3ToXYZQUAT`` gives the same quaternion and stays flat.
+    """
+    quat = pin.SE3ToXYZQUAT(pin.SE3(np.asarray(rotation, dtype=np.float64), _ZERO3))[3:]
     return -quat if quat[3] < 0 else quat
+
+
+_ZERO3 = np.zeros(3)
 
 
 class UR5eKinematics:
@@ -59,8 +67,9 @@ class UR5eKinematics:
         q = validate_joint_vector(q, "joint angles")
         pin.framesForwardKinematics(self.model, self.data, q)
         placement = self.data.oMf[self._tool_id]
-        rotation = placement.rotation.copy()
-        return Pose(placement.translation.copy(), canonical_quat_xyzw(rotation), rotation)
+        xyz_quat = pin.SE3ToXYZQUAT(placement)  # see canonical_quat_xyzw: no leak
+        quat = xyz_quat[3:]
+        return Pose(xyz_quat[:3], -quat if quat[3] < 0 else quat, placement.rotation.copy())
 
     def fk_batch(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions (N, 3) and quaternions xyzw (N, 4) for joint angles ``q`` (N, 6)."""
