@@ -7,7 +7,7 @@ STAMP := $(VENV)/.pccl-installed
 PACKAGES := src/pccl_msgs_py src/pccl_sim_bridge src/pccl_curriculum src/pccl_agent
 ARGS ?=
 
-.PHONY: venv train test lint bench clean-venv
+.PHONY: venv train test lint bench experiments report fig1 clean-venv
 
 venv: $(STAMP)
 
@@ -34,6 +34,19 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_sim.py
 	$(PY) benchmarks/bench_ros_lockstep.py
+
+## The paper's grid (reward x method x 10 seeds, 3000 epochs; resumable) and the report in
+## docs/results/. `make experiments ARGS=--quick` is a ~10 minute first look.
+experiments: $(STAMP)
+	$(PY) -m pccl_agent.experiments $(ARGS)
+
+## Rebuild docs/results/ from the run folders under runs/experiments.
+report: $(STAMP)
+	$(PY) -m pccl_agent.report $(ARGS)
+
+## Fig. 1: renders of a trained policy reaching a goal (ARGS="--checkpoint RUN_DIR").
+fig1: $(STAMP)
+	$(PY) -m pccl_agent.render $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

@@ -13,6 +13,7 @@ ARG TORCH_INDEX_URL=""
 
 RUN apt-get update && apt-get install -y --no-install-recommends \
         python3-pip python3-colcon-common-extensions python3-yaml python3-tqdm \
+        python3-matplotlib libegl1 libegl-mesa0 \
         ros-jazzy-pinocchio ros-jazzy-diagnostic-msgs ros-jazzy-trajectory-msgs \
         ros-jazzy-std-srvs ros-jazzy-launch-ros \
     && rm -rf /var/lib/apt/lists/*

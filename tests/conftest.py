@@ -16,6 +16,10 @@ from pathlib import Path
 
 import pytest
 
+# Offscreen rendering (the Fig. 1 render) without a display: MuJoCo picks its GL backend
+# when it is first imported, so this has to happen before any test module imports it.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 DATA_DIR = Path(__file__).parent / "data"
 _DOMAIN_BASE = 20 + (os.getpid() % 8) * 10  # 20..99: spreads concurrent pytest sessions
 # Domains 0-19 and 100-101 are left to long runs and benchmarks (benchmarks/ default to

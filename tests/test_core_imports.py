@@ -58,6 +58,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.goal_validation",
     "pccl_agent.reacher",
     "pccl_agent.experiments",
+    "pccl_agent.report",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
 
@@ -65,6 +66,7 @@ SIMULATOR_MODULES = (
     "pccl_sim_bridge.simulator",
     "pccl_sim_bridge.inproc_arm",
     "pccl_agent.gym_env",
+    "pccl_agent.render",
 )
 """Need MuJoCo (the in-process simulator), but not ROS."""
 

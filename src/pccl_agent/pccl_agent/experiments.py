@@ -273,9 +273,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    seeds = args.seeds or (1 if args.quick else 10)
-    epochs = args.epochs or (150 if args.quick else PAPER_EPOCHS)
-    eval_every = args.eval_every or max(10, epochs // 30)
+    def pick(value: int | None, default: int) -> int:
+        return default if value is None else value
+
+    seeds = pick(args.seeds, 1 if args.quick else 10)
+    epochs = pick(args.epochs, 150 if args.quick else PAPER_EPOCHS)
+    eval_every = pick(args.eval_every, max(10, epochs // 30))
     for name, value in (("--seeds", seeds), ("--epochs", epochs), ("--eval-every", eval_every),
                         ("--jobs", args.jobs), ("--eval-episodes", args.eval_episodes)):
         if value < 1:

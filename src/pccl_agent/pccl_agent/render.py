@@ -1,0 +1,249 @@
+"""``render``: a picture like the paper's Fig. 1: a trained policy reaching one goal.
+
+Runs the greedy policy of a run folder on the in-process simulator towards one goal and
+renders, with MuJoCo's offscreen renderer, the initial pose, two intermediate steps and the
+final step, the goal pose marked by a sphere and an RGB (x, y, z) axis triad, the tool's own
+triad beside it. One PNG with the four panels side by side.
+
+Headless machines need an OpenGL context: ``MUJOCO_GL`` defaults to ``egl`` here (Mesa's
+EGL works without a display or GPU; on Debian/Ubuntu ``libegl1 libegl-mesa0``); set
+``MUJOCO_GL=osmesa`` or ``glfw`` to use another backend.
+
+Usage: python -m pccl_agent.render --checkpoint runs/<run> --out docs/results/fig1.png
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported anywhere
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+EXIT_OK, EXIT_USAGE, EXIT_NO_GL = 0, 2, 3
+ARM_RGBA = (0.62, 0.72, 0.82, 1.0)
+TABLE_RGBA = (0.55, 0.52, 0.47, 1.0)
+
+
+@dataclass
+class Reach:
+    """One recorded reach: joint angles after each step (row 0 = the reset pose)."""
+
+    joints: np.ndarray  # (steps + 1, 6)
+    goal7: np.ndarray  # (7,) position + quat xyzw
+    success: bool
+    final_pos_err: float
+    final_orient_err: float
+
+
+def record_reach(policy, arm, goal, epsilon: float) -> Reach:
+    """The greedy policy's episode towards ``goal``, every joint vector kept."""
+    from pccl_agent.rollout import reach_steps
+
+    desired7 = np.concatenate([goal.position, goal.quat_xyzw])
+    state = arm.reset()
+    joints = [state.joint_positions.copy()]
+    success = False
+    for rec in reach_steps(policy.task, lambda obs: policy.agent.act(obs, explore=False),
+                           arm, state, desired7, epsilon, policy.task.config.max_steps):
+        joints.append(rec.next_state.joint_positions.copy())
+        state, success = rec.next_state, rec.success
+    d_pos, d_orient = (float(d) for d in policy.task.distances(policy.task.pose7(state),
+                                                                desired7))
+    return Reach(np.asarray(joints), desired7, success, d_pos, d_orient)
+
+
+def frames_to_show(n_states: int) -> list[int]:
+    """Indices of the initial state, two intermediate steps and the final step."""
+    last = n_states - 1
+    if last <= 0:
+        return [0]
+    picks = [0, max(1, round(last / 3)), max(1, round(2 * last / 3)), last]
+    return sorted(set(picks))
+
+
+def _add_triad(scene, position: np.ndarray, rotation: np.ndarray, length: float,
+               radius: float, alpha: float) -> None:
+    import mujoco
+
+    for axis in range(3):
+        if scene.ngeom >= scene.maxgeom:
+            return
+        rgba = np.zeros(4, dtype=np.float32)
+        rgba[axis], rgba[3] = 1.0, alpha
+        end = position + length * rotation[:, axis]
+        geom = scene.geoms[scene.ngeom]
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
+                            np.eye(3).ravel(), rgba)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, position, end)
+        scene.ngeom += 1
+
+
+def _add_sphere(scene, position: np.ndarray, radius: float, rgba: tuple) -> None:
+    import mujoco
+
+    if scene.ngeom >= scene.maxgeom:
+        return
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
+                        np.array([radius, 0, 0]), position, np.eye(3).ravel(),
+                        np.asarray(rgba, dtype=np.float32))
+    scene.ngeom += 1
+
+
+def render_frames(reach: Reach, indices: list[int], width: int, height: int
+                  ) -> list[np.ndarray]:
+    """RGB images (height, width, 3) of the arm at ``reach.joints[i]`` for each index."""
+    import mujoco
+
+    from pccl_agent.rotations import quat_to_matrix
+    from pccl_sim_bridge.kinematics import UR5eKinematics
+    from pccl_sim_bridge.simulator import SimConfig, build_model
+
+    model = build_model(SimConfig(mode="kinematic"))
+    for g in range(model.ngeom):
+        is_table = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) == "table"
+        model.geom_rgba[g] = TABLE_RGBA if is_table else ARM_RGBA
+    model.vis.headlight.ambient[:] = (0.45, 0.45, 0.45)
+    model.vis.headlight.diffuse[:] = (0.6, 0.6, 0.6)
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+    data = mujoco.MjData(model)
+    kinematics = UR5eKinematics()
+    goal_rot = quat_to_matrix(reach.goal7[3:])
+    camera = mujoco.MjvCamera()
+    camera.lookat[:] = (0.0, 0.0, 0.5)
+    camera.distance, camera.azimuth, camera.elevation = 1.9, 140.0, -20.0
+    images = []
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as exc:  # MuJoCo raises plain exceptions when no GL context exists
+        raise RuntimeError(
+            f"no OpenGL context for offscreen rendering ({exc}); set MUJOCO_GL=egl (or "
+            f"osmesa) before mujoco is first imported (now: "
+            f"{os.environ.get('MUJOCO_GL', 'unset')})") from exc
+    with renderer:
+        for i in indices:
+            data.qpos[:6] = reach.joints[i]
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera)
+            scene = renderer.scene
+            _add_sphere(scene, reach.goal7[:3], 0.025, (1.0, 0.85, 0.1, 0.6))
+            _add_triad(scene, reach.goal7[:3], goal_rot, 0.12, 0.007, 0.9)
+            tool = kinematics.fk(reach.joints[i])
+            _add_triad(scene, tool.position, tool.rotation, 0.08, 0.005, 0.6)
+            images.append(renderer.render().copy())
+    return images
+
+
+def compose(images: list[np.ndarray], titles: list[str], caption: str, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(images), figsize=(3.4 * len(images), 3.3),
+                             constrained_layout=True)
+    axes = np.atleast_1d(axes)
+    for ax, image, title in zip(axes, images, titles, strict=True):
+        ax.imshow(image)
+        ax.set_title(title, fontsize=9)
+        ax.axis("off")
+    fig.suptitle(caption, fontsize=9)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="render", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
+                   help="a run folder (checkpoint.pt + config.yaml)")
+    p.add_argument("--out", default="docs/results/fig1.png", help="PNG to write")
+    p.add_argument("--epsilon", type=float, default=None,
+                   help="precision of the reach (default: the run's e_m)")
+    p.add_argument("--seed", type=int, default=0, help="goal seed (evaluation stream)")
+    p.add_argument("--goal-index", type=int, default=None,
+                   help="which goal of the stream (default: the first one the policy "
+                        "reaches, else the first)")
+    p.add_argument("--search", type=int, default=50,
+                   help="goals tried when looking for a reached one (default 50)")
+    p.add_argument("--size", default="480x400", metavar="WxH", help="panel size in pixels")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+
+    def fail(message: str, code: int = EXIT_USAGE) -> int:
+        print(f"render: {message}", file=sys.stderr)
+        return code
+
+    try:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        return fail(f"--size must look like 480x400, got '{args.size}'")
+    if not (16 <= width <= 4096 and 16 <= height <= 4096):
+        return fail(f"--size must be between 16 and 4096 pixels a side, got {args.size}")
+    if args.epsilon is not None and not (math.isfinite(args.epsilon) and args.epsilon > 0):
+        return fail(f"--epsilon must be > 0, got {args.epsilon}")
+    if args.seed < 0 or args.search < 1 or (args.goal_index is not None and args.goal_index < 0):
+        return fail("--seed and --goal-index must be >= 0 and --search >= 1")
+
+    from pccl_agent.checkpoint import CheckpointError
+    from pccl_agent.policy import load_policy
+    from pccl_agent.trainer import EVAL_SEED_OFFSET
+    from pccl_sim_bridge.goal_sampler import GoalSampler
+    from pccl_sim_bridge.inproc_arm import InProcessArm
+    from pccl_sim_bridge.kinematics import UR5eKinematics
+    from pccl_sim_bridge.simulator import SimConfig
+
+    try:
+        policy = load_policy(args.checkpoint)
+    except CheckpointError as exc:
+        return fail(f"cannot load the policy: {exc}")
+    epsilon = policy.config.final_precision if args.epsilon is None else args.epsilon
+    kinematics = UR5eKinematics()
+    sampler = GoalSampler(policy.config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
+    count = (args.goal_index + 1) if args.goal_index is not None else args.search
+    goals = [sampler.sample() for _ in range(count)]
+    arm = InProcessArm(SimConfig(mode="kinematic"), kinematics)
+    try:
+        if args.goal_index is not None:
+            index, reach = args.goal_index, record_reach(policy, arm, goals[-1], epsilon)
+        else:
+            index, reach = 0, None
+            for i, goal in enumerate(goals):
+                candidate = record_reach(policy, arm, goal, epsilon)
+                if reach is None or candidate.success:
+                    index, reach = i, candidate
+                if candidate.success:
+                    break
+    finally:
+        arm.close()
+    indices = frames_to_show(len(reach.joints))
+    try:
+        images = render_frames(reach, indices, width, height)
+    except RuntimeError as exc:
+        return fail(str(exc), EXIT_NO_GL)
+    titles = ["initial pose" if i == 0 else f"step {i}" for i in indices]
+    titles[-1] = f"final, step {indices[-1]}" if len(indices) > 1 else titles[-1]
+    outcome = "reached" if reach.success else "NOT reached"
+    caption = (f"{policy.checkpoint_path.parent.name} (epoch {policy.epoch}): goal {index} "
+               f"{outcome} at epsilon {epsilon:g}; final error {100 * reach.final_pos_err:.1f} "
+               f"cm / {reach.final_orient_err:.3f} rad. Goal: sphere + RGB axes; tool: small "
+               "axes.")
+    out = Path(args.out)
+    compose(images, titles, caption, out)
+    print(f"wrote {out}: {caption}")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

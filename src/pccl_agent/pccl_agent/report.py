@@ -1,0 +1,401 @@
+"""``report``: the results report of the experiment runs: Fig. 3, Tables II and III, ladders.
+
+Reads the run folders ``experiments`` wrote (``<root>/<grid>/<run>/``: provenance.json,
+config.yaml, metrics.csv, summary.json, eval_kinematic.json, eval_real_standin.json) and
+writes ``<out>/README.md``, one Fig. 3 PNG per paper grid and ``<out>/summary.json``.
+Only what the runs measured goes in: a run without its final evaluations is listed as
+unfinished and left out of the tables.
+
+Usage: python -m pccl_agent.report [--root runs/experiments] [--out docs/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import platform
+import statistics
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+LADDER = (0.01, 0.02, 0.05, 0.10)
+PAPER_TABLE_II_S = {("dense", "ddpg"): 22 * 3600 + 29 * 60 + 6, ("sparse", "ddpg"): 52.5 * 3600,
+                    ("dense", "pccl"): 18 * 3600 + 1 * 60 + 33,
+                    ("sparse", "pccl"): 19 * 3600 + 41 * 60 + 20}
+"""Table II of the paper: total training time (Gazebo, their machine)."""
+PAPER_TABLE_III = {("dense", "ddpg"): (0.950, 0.950), ("sparse", "ddpg"): (0.000, 0.000),
+                   ("dense", "pccl"): (0.982, 0.980), ("sparse", "pccl"): (0.715, 0.705)}
+"""Table III of the paper: success (sim, real) of the final policies."""
+METHOD_LABEL = {"ddpg": "DDPG (fixed e_m)", "pccl": "PCCL-DDPG"}
+
+
+@dataclass
+class Run:
+    """One finished or unfinished run folder, as measured."""
+
+    path: Path
+    group: str
+    reward: str
+    seed: int
+    config: dict[str, Any]
+    provenance: dict[str, Any]
+    metrics: list[dict[str, str]] = field(default_factory=list)
+    summary: dict[str, Any] | None = None
+    evals: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    @property
+    def complete(self) -> bool:
+        return self.summary is not None and {"kinematic", "standin"} <= set(self.evals)
+
+    @property
+    def epochs_run(self) -> int:
+        return len(self.metrics)
+
+    @property
+    def em(self) -> float:
+        return float(self.config["curriculum"]["em"])
+
+    def rung(self, which: str, epsilon: float) -> dict[str, Any]:
+        for r in self.evals[which]["results"]:
+            if math.isclose(r["epsilon"], epsilon):
+                return r
+        raise KeyError(f"{self.path}: no evaluation at epsilon {epsilon}")
+
+
+def _read_json(path: Path) -> dict[str, Any] | None:
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def load_runs(grid_dir: Path) -> list[Run]:
+    """Every run folder of a grid that has its provenance (started by ``experiments``)."""
+    runs = []
+    for path in sorted(p for p in grid_dir.iterdir() if (p / "provenance.json").exists()):
+        provenance = json.loads((path / "provenance.json").read_text())
+        config_path = path / "config.yaml"
+        if not config_path.exists():
+            continue
+        spec = provenance["spec"]
+        run = Run(path, spec["group"], spec["reward"], int(spec["seed"]),
+                  yaml.safe_load(config_path.read_text()), provenance)
+        if (path / "metrics.csv").exists():
+            with (path / "metrics.csv").open(newline="") as fh:
+                run.metrics = list(csv.DictReader(fh))
+        run.summary = _read_json(path / "summary.json")
+        for which, name in (("kinematic", "eval_kinematic.json"),
+                            ("standin", "eval_real_standin.json")):
+            data = _read_json(path / name)
+            if data is not None:
+                run.evals[which] = data
+        runs.append(run)
+    return runs
+
+
+# -- statistics ----------------------------------------------------------------------------
+def mean_std(values: list[float]) -> dict[str, Any]:
+    return {"mean": statistics.fmean(values) if values else None,
+            "std": statistics.pstdev(values) if len(values) > 1 else 0.0 if values else None,
+            "per_seed": values}
+
+
+def fmt_ms(stats: dict[str, Any], digits: int = 3) -> str:
+    if stats["mean"] is None:
+        return "-"
+    if len(stats["per_seed"]) == 1:
+        return f"{stats['mean']:.{digits}f}"
+    return f"{stats['mean']:.{digits}f} ± {stats['std']:.{digits}f}"
+
+
+def fmt_duration(seconds: float) -> str:
+    seconds = round(seconds)
+    return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m{seconds % 60:02d}s"
+
+
+def cell_summary(runs: list[Run]) -> dict[str, Any]:
+    """The summary.json entry of one group (all its complete runs)."""
+    done = [r for r in runs if r.complete]
+    em = done[0].em if done else None
+    out: dict[str, Any] = {
+        "seeds": [r.seed for r in done],
+        "epochs": [r.epochs_run for r in done],
+        "e_m": em,
+        "final_eval_success": mean_std([r.rung("kinematic", r.em)["success_rate"]
+                                        for r in done]),
+        "final_eval_success_standin": mean_std([r.rung("standin", r.em)["success_rate"]
+                                                for r in done]),
+        "env_steps": mean_std([float(r.summary["env_steps"]) for r in done]),
+        "wall_s": mean_std([float(r.summary["wall_s"]) for r in done]),
+        "commits": sorted({r.provenance["commit"] for r in done}),
+        "dirty_source": any(r.provenance.get("dirty", True) for r in done),
+        "unfinished": [r.path.name for r in runs if not r.complete],
+    }
+    for which in ("kinematic", "standin"):
+        out[f"ladder_{which}"] = {
+            f"{eps:g}": mean_std([r.rung(which, eps)["success_rate"] for r in done])
+            for eps in LADDER}
+        out[f"median_pos_err_{which}"] = mean_std(
+            [r.rung(which, r.em)["median_pos_err"] for r in done])
+        out[f"median_orient_err_{which}"] = mean_std(
+            [r.rung(which, r.em)["median_orient_err"] for r in done])
+    return out
+
+
+def learning_curves(runs: list[Run], column: str) -> tuple[list[int], list[list[float]]]:
+    """Epochs (1-based, as 'after epoch k') where every run has ``column``, and the values."""
+    per_run = []
+    for r in runs:
+        per_run.append({int(row["epoch"]) + 1: float(row[column]) for row in r.metrics
+                        if row.get(column) not in (None, "")})
+    common = sorted(set.intersection(*(set(d) for d in per_run))) if per_run else []
+    return common, [[d[e] for d in per_run] for e in common]
+
+
+# -- figures -------------------------------------------------------------------------------
+def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str) -> None:
+    """Fig. 3: accumulated env steps and evaluation success vs epoch, dense and sparse."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
+    colors = {"ddpg": "tab:blue", "pccl": "tab:red"}
+    for col, reward in enumerate(("dense", "sparse")):
+        for row, (column, label) in enumerate((("env_steps", "accumulated env steps"),
+                                               ("eval_success", "evaluation success at e_m"))):
+            ax = axes[row][col]
+            for method in ("ddpg", "pccl"):
+                runs = [r for r in by_cell.get((reward, method), []) if r.metrics]
+                if not runs:
+                    continue
+                epochs, values = learning_curves(runs, column)
+                if not epochs:
+                    continue
+                v = np.asarray(values)
+                if column == "env_steps":  # the paper records it every 10 epochs
+                    keep = [i for i, e in enumerate(epochs) if e % 10 == 0] or list(
+                        range(len(epochs)))
+                    epochs, v = [epochs[i] for i in keep], v[keep]
+                mean, std = v.mean(axis=1), v.std(axis=1)
+                ax.plot(epochs, mean, color=colors[method],
+                        label=f"{METHOD_LABEL[method]} (n={v.shape[1]})")
+                ax.fill_between(epochs, mean - std, mean + std, color=colors[method],
+                                alpha=0.2, linewidth=0)
+                if method == "pccl":
+                    decay = int(runs[0].config["curriculum"]["decay_epochs"])
+                    ax.axvline(decay, color="grey", linestyle="--", linewidth=1)
+            ax.set_title(f"{label}, {reward} reward")
+            ax.set_xlabel("epoch")
+            ax.grid(alpha=0.3)
+            if column == "eval_success":
+                ax.set_ylim(-0.02, 1.02)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(loc="best", fontsize=8)
+    fig.suptitle(title + "  (band: ± 1 std over seeds; dashed: curriculum reaches e_m)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# -- markdown ------------------------------------------------------------------------------
+def machine_facts() -> dict[str, str]:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+
+    versions = {}
+    for module in ("numpy", "torch", "mujoco", "pinocchio"):
+        try:
+            versions[module] = __import__(module).__version__
+        except Exception:
+            continue
+    return {"cpu": cpu, "cores": str(os.cpu_count()), "python": platform.python_version(),
+            **versions}
+
+
+def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str], dict]:
+    by_cell: dict[tuple[str, str], list[Run]] = {}
+    for r in runs:
+        reward, method = r.group.split("/")
+        by_cell.setdefault((reward, method), []).append(r)
+    epochs = max(int(r.config["train"]["epochs"]) for r in runs)
+    seeds = sorted({r.seed for r in runs})
+    fig = out / f"fig3-{name}.png"
+    plot_fig3(by_cell, fig, f"{name}: {epochs} epochs, seeds {seeds}")
+    cells = {f"{reward}/{method}": cell_summary(rs) for (reward, method), rs in
+             sorted(by_cell.items())}
+    shortened = epochs < 3000
+    lines = [f"## Grid `{name}`", ""]
+    if shortened:
+        lines += [f"**Shortened protocol: {epochs} epochs, not the paper's 3000**, with the "
+                  f"curriculum's decay length scaled by {epochs}/3000 (dense "
+                  f"{round(1000 * epochs / 3000)}, sparse {round(2500 * epochs / 3000)} epochs)."
+                  " Compare its shape with the paper, not its end point.", ""]
+    lines += [f"![Fig. 3, {name}]({fig.name})", "",
+              "### Table II: total training wall time", "",
+              "| method | dense (here) | sparse (here) | dense (paper) | sparse (paper) |",
+              "|---|---|---|---|---|"]
+    for method in ("ddpg", "pccl"):
+        here = []
+        for reward in ("dense", "sparse"):
+            c = cells.get(f"{reward}/{method}")
+            here.append("-" if not c or c["wall_s"]["mean"] is None else
+                        f"{fmt_duration(c['wall_s']['mean'])} (n={len(c['seeds'])})")
+        paper = [fmt_duration(PAPER_TABLE_II_S[(r, method)]) for r in ("dense", "sparse")]
+        lines.append(f"| {METHOD_LABEL[method]} | {here[0]} | {here[1]} | {paper[0]} | "
+                     f"{paper[1]} |")
+    lines += ["", "### Table III: success of the final policies at e_m (100 fresh goals)", "",
+              "| method | dense sim | dense stand-in | sparse sim | sparse stand-in | "
+              "paper dense sim / real | paper sparse sim / real |",
+              "|---|---|---|---|---|---|---|"]
+    for method in ("ddpg", "pccl"):
+        row = [METHOD_LABEL[method]]
+        for reward in ("dense", "sparse"):
+            c = cells.get(f"{reward}/{method}")
+            row += ["-", "-"] if not c else [fmt_ms(c["final_eval_success"], 2),
+                                             fmt_ms(c["final_eval_success_standin"], 2)]
+        for reward in ("dense", "sparse"):
+            sim, real = PAPER_TABLE_III[(reward, method)]
+            row.append(f"{sim:.3f} / {real:.3f}")
+        lines.append("| " + " | ".join(row) + " |")
+    lines += ["", "'sim' is the kinematic arm the policies trained on; 'stand-in' is the "
+              "dynamic arm with sensor noise and actuation latency (see below), our stand-in "
+              "for the paper's real UR5e. **It is not a real robot.**", ""]
+    lines += ladder_table(cells, "Precision ladder (kinematic arm)", "kinematic")
+    lines += ladder_table(cells, "Precision ladder (stand-in arm)", "standin")
+    unfinished = [n for c in cells.values() for n in c["unfinished"]]
+    if unfinished:
+        lines += [f"Unfinished runs (not in the tables): {', '.join(unfinished)}", ""]
+    return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened, "cells": cells}
+
+
+def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:
+    head = " | ".join(f"{e:g}" for e in LADDER)
+    lines = [f"### {title}", "",
+             "Success at each precision (position m and orientation rad both), and the median "
+             "final errors at e_m:", "",
+             f"| run group | seeds | {head} | median pos err m | median orient err rad |",
+             "|---|---|" + "---|" * len(LADDER) + "---|---|"]
+    for name, c in cells.items():
+        rungs = " | ".join(fmt_ms(c[f"ladder_{which}"][f"{e:g}"], 2) for e in LADDER)
+        lines.append(f"| {name} | {len(c['seeds'])} | {rungs} | "
+                     f"{fmt_ms(c[f'median_pos_err_{which}'], 3)} | "
+                     f"{fmt_ms(c[f'median_orient_err_{which}'], 3)} |")
+    return [*lines, ""]
+
+
+def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
+    groups: dict[str, list[Run]] = {}
+    for r in runs:
+        groups.setdefault(r.group, []).append(r)
+    cells = {g: cell_summary(rs) for g, rs in groups.items()}
+    epochs = max(int(r.config["train"]["epochs"]) for r in runs)
+    head = " | ".join(f"{e:g}" for e in LADDER)
+    lines = [f"## Ablations `{name}` ({epochs} epochs, same seeds and goals for every row)", "",
+             f"| row | reward | changes | seeds | {head} | median pos err m | wall time | "
+             "env steps |", "|---|---|---|---|" + "---|" * len(LADDER) + "---|---|---|"]
+    for g, c in cells.items():
+        if not c["seeds"]:
+            lines.append(f"| {g} | | unfinished | 0 |" + " |" * (len(LADDER) + 3))
+            continue
+        sets = groups[g][0].provenance["spec"]["sets"]
+        rungs = " | ".join(fmt_ms(c["ladder_kinematic"][f"{e:g}"], 2) for e in LADDER)
+        lines.append(f"| {g} | {groups[g][0].reward} | {', '.join(sets) or '(paper recipe)'} "
+                     f"| {len(c['seeds'])} | {rungs} | "
+                     f"{fmt_ms(c['median_pos_err_kinematic'], 3)} | "
+                     f"{fmt_duration(c['wall_s']['mean'])} | {c['env_steps']['mean']:,.0f} |")
+    lines += ["", "Success on the kinematic arm, 100 fresh goals per precision.", ""]
+    return lines, {"kind": "ablations", "epochs": epochs, "cells": cells}
+
+
+DIFFERENCES = """## Where we differ from the paper, and the choices it leaves open
+
+- **Simulator.** MuJoCo 4 (kinematic arm for training: joints go exactly where commanded)
+  instead of Gazebo; the dynamic mode (PD servos with gravity compensation, moves timed by the
+  UR5e's velocity and a 25 rad/s^2 acceleration limit, settling to 1e-3 rad) is used for the
+  stand-in column. The 'real' column of the paper's Table III has no equivalent here.
+- **Stand-in for the real robot**: dynamic arm, Gaussian noise of 0.002 rad on every reported
+  joint angle, 50 ms actuation dead time per command (`experiments.REAL_ROBOT_STANDIN`).
+- **e_m** (final precision) is not stated in the paper: 0.05 (m and rad), FetchReach's
+  threshold. Every policy is also reported on the ladder 0.01/0.02/0.05/0.10.
+- **Orientation distance**: the geodesic angle between the two orientations (rad); the paper
+  says only "Euler angles". `task.orientation_distance=euler` gives the wrapped RPY norm.
+- **Goal sampling**: uniform joint angles in `goals.sampling_lower/upper` (the defaults in
+  `pccl_sim_bridge.goal_sampler`), wrist_1 coupled as in the paper's action equation, poses
+  whose forearm, wrists or tool come within 5 cm of the table refused.
+- **Exploration**: a uniform random action with probability 0.3, otherwise the policy plus
+  N(0, 0.1) (Table I names "epsilon-greedy" without values).
+- **Evaluation**: 100 goals from a seed stream disjoint from training's, the same goals for
+  every evaluation of a run; the final evaluation is a fresh `evaluate` of the last checkpoint.
+- **Wall time** is this machine's, with two runs sharing its two cores (one each).
+"""
+
+
+def write_report(root: Path, out: Path) -> Path:
+    """Write ``out/README.md``, the figures and ``out/summary.json``; return the README."""
+    out.mkdir(parents=True, exist_ok=True)
+    grids = sorted(p for p in root.iterdir() if p.is_dir()) if root.exists() else []
+    machine = machine_facts()
+    lines = ["# Results: reproducing PCCL (Fig. 3, Tables II and III) and going beyond", "",
+             f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
+             f"`python -m pccl_agent.report --root {root} --out {out}` from the run folders "
+             "that `python -m pccl_agent.experiments` wrote. Every number below is read from "
+             "those runs; nothing is typed in by hand except the paper's own numbers.", "",
+             f"Machine: {machine['cpu']}, {machine['cores']} cores, Python "
+             f"{machine['python']}, " + ", ".join(f"{k} {v}" for k, v in machine.items()
+                                                   if k not in ("cpu", "cores", "python")),
+             ""]
+    summary: dict[str, Any] = {"generated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                               time.gmtime()),
+                               "machine": machine, "ladder": list(LADDER), "grids": {}}
+    for grid in grids:
+        runs = load_runs(grid)
+        if not runs:
+            continue
+        if grid.name.startswith("paper"):
+            section, data = _paper_grid_section(grid.name, runs, out)
+        else:
+            section, data = _ablation_section(grid.name, runs)
+        lines += section
+        summary["grids"][grid.name] = data
+    if not summary["grids"]:
+        lines += [f"No experiment runs under `{root}` yet: run `make experiments`.", ""]
+    lines += [DIFFERENCES, "## Regenerate", "",
+              "```", "make experiments                 # the full grid (resumable)",
+              "python -m pccl_agent.experiments --quick    # ~10 min first look",
+              f"python -m pccl_agent.report --root {root} --out {out}", "```", ""]
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    readme = out / "README.md"
+    readme.write_text("\n".join(lines))
+    return readme
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="report", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--root", default="runs/experiments", help="the experiments' run folders")
+    p.add_argument("--out", default="docs/results", help="where the report goes")
+    args = p.parse_args(argv)
+    if not Path(args.root).is_dir():
+        print(f"report: no run folder '{args.root}' (run the experiments first)",
+              file=sys.stderr)
+        return 2
+    print(f"wrote {write_report(Path(args.root), Path(args.out))}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

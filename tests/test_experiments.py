@@ -1,0 +1,205 @@
+"""The experiment runner, the results report and the Fig. 1 render, end to end on tiny runs.
+
+One module-scoped tiny grid (two 2-epoch runs, 4-goal evaluations) is really trained and
+evaluated by subprocesses, exactly as ``make experiments`` does; the tests then check the
+skip/resume logic, the report and summary.json it feeds, and a render of its policy.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from pccl_agent import experiments, report
+from pccl_agent.experiments import Grid, RunSpec, commands_for, is_complete, run_grid
+from pccl_agent.train import build_parser, resolve_config
+
+TINY = ("train.eval_goals=4", "train.checkpoint_every=1")
+
+
+def test_paper_grid_is_reward_by_method_by_seed_with_scaled_decay() -> None:
+    grid = experiments.paper_grid(seeds=3, epochs=300, eval_every=10)
+    assert grid.name == "paper-300ep"
+    assert len(grid.specs) == 2 * 2 * 3
+    assert {(s.reward, s.curriculum) for s in grid.specs} == {
+        ("dense", "none"), ("dense", "pccl"), ("sparse", "none"), ("sparse", "pccl")}
+    assert len({s.name for s in grid.specs}) == len(grid.specs)  # one folder per run
+    assert experiments.paper_grid(10, 3000, 100).name == "paper"
+
+
+@pytest.mark.parametrize(("reward", "curriculum", "kind", "e0", "decay"), [
+    ("dense", "pccl", "power", 0.15, 100),  # 1000 * 300 / 3000
+    ("sparse", "pccl", "power", 0.25, 250),  # 2500 * 300 / 3000
+    ("dense", "none", "constant", 0.15, 100),
+])
+def test_run_spec_arguments_resolve_to_the_intended_config(
+        reward: str, curriculum: str, kind: str, e0: float, decay: int, tmp_path: Path) -> None:
+    spec = RunSpec("x", reward, curriculum, seed=4, epochs=300, eval_every=10,
+                   sets=("ddpg.batch_size=64",))
+    config = resolve_config(build_parser().parse_args(spec.train_args(tmp_path / "run")))
+    assert config.task.reward == reward
+    assert config.curriculum.kind == kind
+    assert config.curriculum.e0 == e0
+    assert config.curriculum.decay_epochs == decay
+    assert config.train.transport == "inproc"
+    assert (config.train.seed, config.train.epochs, config.train.eval_every) == (4, 300, 10)
+    assert config.ddpg.batch_size == 64
+    assert config.train.run_dir == str(tmp_path / "run")
+
+
+def test_unknown_ablation_and_bad_counts_are_refused(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(ValueError, match="unknown ablation"):
+        experiments.ablation_grid(1, 10, 10, ["no-such-row"])
+    assert experiments.main(["--seeds", "0", "--report", ""]) == 2
+    assert "--seeds must be >= 1" in capsys.readouterr().err
+    assert experiments.main(["--grid", "ablations", "--only", "nope", "--report", ""]) == 2
+
+
+def test_every_ablation_row_is_a_valid_config(tmp_path: Path) -> None:
+    for spec in experiments.ablation_grid(1, 30, 10).specs:
+        resolve_config(build_parser().parse_args(spec.train_args(tmp_path / spec.name)))
+
+
+def test_commands_for_a_fresh_a_resumable_and_a_finished_run(tmp_path: Path) -> None:
+    spec = RunSpec("dense/pccl", "dense", "pccl", 0, 5, 5)
+    run = tmp_path / "run"
+    fresh = commands_for(spec, run)
+    assert [c[2] for c in fresh] == ["pccl_agent.train", "pccl_agent.evaluate",
+                                     "pccl_agent.evaluate"]
+    assert "--resume" not in fresh[0]
+    run.mkdir()
+    (run / "checkpoint.pt").write_bytes(b"")
+    assert commands_for(spec, run)[0][3:5] == ["--resume", str(run)]
+    for name in ("summary.json", "eval_kinematic.json", "eval_real_standin.json"):
+        (run / name).write_text("{}")
+    assert commands_for(spec, run) == []
+    assert is_complete(run)
+
+
+# -- a real tiny grid ----------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def tiny_grid(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Grid, list[str]]:
+    root = tmp_path_factory.mktemp("experiments")
+    grid = Grid("paper-2ep", [RunSpec(f"dense/{m}", "dense", c, 0, 2, 1, TINY)
+                              for m, c in experiments.METHODS.items()])
+    failures = run_grid(grid, root, jobs=2, eval_episodes=4)
+    return root, grid, failures
+
+
+@pytest.mark.slow
+def test_tiny_grid_trains_evaluates_and_is_not_redone(tiny_grid) -> None:
+    root, grid, failures = tiny_grid
+    assert failures == []
+    for spec in grid.specs:
+        run = root / grid.name / spec.name
+        assert is_complete(run)
+        provenance = json.loads((run / "provenance.json").read_text())
+        assert len(provenance["commit"]) == 40 or provenance["commit"] == "unknown"
+        assert provenance["spec"]["group"] == spec.group
+        standin = json.loads((run / "eval_real_standin.json").read_text())
+        assert standin["arm_mode"] == "dynamic"
+        assert standin["position_noise_std"] == experiments.REAL_ROBOT_STANDIN[
+            "position_noise_std"]
+        assert standin["actuation_delay_s"] == experiments.REAL_ROBOT_STANDIN[
+            "actuation_delay_s"]
+        assert {r["epsilon"] for r in standin["results"]} == {0.01, 0.02, 0.05, 0.1}
+        assert all(r["episodes"] == 4 for r in standin["results"])
+    stamps = {p: p.stat().st_mtime_ns for p in (root / grid.name).rglob("summary.json")}
+    assert run_grid(grid, root, jobs=2, eval_episodes=4) == []  # nothing left to do
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+
+@pytest.mark.slow
+def test_report_and_summary_are_read_from_the_runs(tiny_grid, tmp_path: Path) -> None:
+    root, grid, _ = tiny_grid
+    readme = report.write_report(root, tmp_path / "results")
+    text = readme.read_text()
+    assert "Shortened protocol: 2 epochs" in text
+    assert "Table II" in text and "Table III" in text and "Precision ladder" in text
+    assert (tmp_path / "results" / "fig3-paper-2ep.png").stat().st_size > 10_000
+    summary = json.loads((tmp_path / "results" / "summary.json").read_text())
+    cells = summary["grids"]["paper-2ep"]["cells"]
+    assert set(cells) == {"dense/ddpg", "dense/pccl"}
+    for group, cell in cells.items():
+        run = root / grid.name / f"{group.replace('/', '-')}-s0"
+        evaluated = json.loads((run / "eval_kinematic.json").read_text())
+        at_em = next(r for r in evaluated["results"] if r["epsilon"] == 0.05)
+        assert cell["final_eval_success"]["per_seed"] == [at_em["success_rate"]]
+        trained = json.loads((run / "summary.json").read_text())
+        assert cell["wall_s"]["per_seed"] == [trained["wall_s"]]
+        assert cell["env_steps"]["per_seed"] == [trained["env_steps"]]
+        assert cell["seeds"] == [0] and cell["epochs"] == [2] and cell["e_m"] == 0.05
+        assert cell["unfinished"] == []
+        assert set(cell["ladder_kinematic"]) == {"0.01", "0.02", "0.05", "0.1"}
+        config = yaml.safe_load((run / "config.yaml").read_text())
+        assert config["train"]["epochs"] == 2
+
+
+@pytest.mark.slow
+def test_unfinished_runs_are_listed_not_counted(tiny_grid, tmp_path: Path) -> None:
+    root, grid, _ = tiny_grid
+    copy = tmp_path / "root"
+    subprocess.run(["cp", "-r", str(root), str(copy)], check=True)
+    run = copy / grid.name / "dense-pccl-s0"
+    (run / "eval_real_standin.json").unlink()
+    report.write_report(copy, tmp_path / "out")
+    cell = json.loads((tmp_path / "out" / "summary.json").read_text())[
+        "grids"]["paper-2ep"]["cells"]["dense/pccl"]
+    assert cell["seeds"] == [] and cell["unfinished"] == ["dense-pccl-s0"]
+    assert "Unfinished runs" in (tmp_path / "out" / "README.md").read_text()
+
+
+@pytest.mark.slow
+def test_render_writes_fig1_of_a_trained_run(tiny_grid, tmp_path: Path) -> None:
+    root, grid, _ = tiny_grid
+    out = tmp_path / "fig1.png"
+    proc = subprocess.run([sys.executable, "-m", "pccl_agent.render", "--checkpoint",
+                           str(root / grid.name / "dense-pccl-s0"), "--out", str(out),
+                           "--search", "2", "--size", "160x120"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert out.stat().st_size > 5_000
+    import matplotlib.image
+
+    image = matplotlib.image.imread(out)
+    assert image.shape[1] > 2 * image.shape[0]  # panels side by side
+    assert np.std(image[..., :3]) > 0.05  # not a blank canvas
+
+
+def test_render_frames_show_the_arm_and_the_goal() -> None:
+    from pccl_agent.render import Reach, frames_to_show, render_frames
+    from pccl_msgs_py.contract import PAPER_INITIAL_POSE
+
+    assert frames_to_show(1) == [0]
+    assert frames_to_show(2) == [0, 1]
+    assert frames_to_show(10) == [0, 3, 6, 9]
+    q0 = np.asarray(PAPER_INITIAL_POSE)
+    joints = np.stack([q0, q0 + 0.4])
+    goal = np.array([0.3, 0.3, 0.4, 0.0, 0.0, 0.0, 1.0])
+    far_goal = np.array([-0.4, -0.3, 0.2, 0.0, 0.0, 0.0, 1.0])
+    a, b = render_frames(Reach(joints, goal, False, 0.1, 0.1), [0, 1], 96, 72)
+    (c,) = render_frames(Reach(joints, far_goal, False, 0.1, 0.1), [0], 96, 72)
+    assert a.shape == (72, 96, 3) and a.dtype == np.uint8
+    assert np.abs(a.astype(int) - b.astype(int)).sum() > 0  # the arm moved
+    assert np.abs(a.astype(int) - c.astype(int)).sum() > 0  # the goal marker moved
+
+
+def test_render_refuses_bad_arguments(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
+    from pccl_agent import render
+
+    assert render.main(["--checkpoint", str(tmp_path), "--size", "big"]) == 2
+    assert "--size" in capsys.readouterr().err
+    assert render.main(["--checkpoint", str(tmp_path), "--epsilon", "-1"]) == 2
+    assert render.main(["--checkpoint", str(tmp_path)]) == 2  # no checkpoint there
+    assert "cannot load the policy" in capsys.readouterr().err
+
+
+def test_report_cli_without_runs_says_so(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
+    assert report.main(["--root", str(tmp_path / "missing"), "--out", str(tmp_path)]) == 2
+    assert "run the experiments first" in capsys.readouterr().err
