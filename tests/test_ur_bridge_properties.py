@@ -382,31 +382,35 @@ GATE_FIELDS = ("program", "scaling", "state_age", "scaling_age")
 
 @st.composite
 def driver_situation(draw) -> dict:
-    """What the driver last said, with 0-2 of the gate's conditions broken (so each one alone
-    is tried often); ages are seconds before 'now'."""
+    """What the driver last said, with 0-2 of the gate's conditions broken (mostly one, so
+    each one alone is tried often); ages are seconds before 'now'."""
     min_scaling = draw(st.sampled_from([0.0, 1.0, 10.0, 99.0]))
-    timeout = draw(st.sampled_from([0.0, 1.0]))
-    broken = draw(st.sets(st.sampled_from(GATE_FIELDS), max_size=2))
-    fresh_age = st.one_of(st.just(0.0), st.floats(0.0, DEFAULT.state_timeout_s))
+    timeout = draw(st.sampled_from([0.0, 1.0, 1.0]))
+    n_broken = draw(st.sampled_from([0, 1, 1, 1, 1, 2]))
+    broken = draw(st.permutations(GATE_FIELDS))[:n_broken]
     program = draw(st.sampled_from([None, False])) if "program" in broken else True
-    if "scaling" in broken:
-        low = [None, 0.0, -0.0, -5.0, -1e300]
-        scaling = draw(st.one_of(st.sampled_from(low), st.floats(-10.0, 0.0),
-                                 st.floats(0.0, min_scaling, exclude_max=min_scaling > 0)))
-    else:
+    scaling_fault = draw(st.sampled_from(["missing", "nonpositive", "low"]))
+    if "scaling" not in broken:
         scaling = draw(st.one_of(st.sampled_from([100.0, 1e300, max(min_scaling, 0.1)]),
                                  st.floats(max(min_scaling, 0.1), 150.0)))
+    elif scaling_fault == "missing":
+        scaling = None
+    elif scaling_fault == "nonpositive" or min_scaling == 0.0:
+        scaling = draw(st.one_of(st.sampled_from([0.0, -0.0, -5.0, -1e300]),
+                                 st.floats(-10.0, 0.0)))
+    else:  # above 0, below min_speed_scaling
+        scaling = draw(st.floats(0.0, min_scaling, exclude_min=True, exclude_max=True))
     if "state_age" in broken:
         state_age = draw(st.one_of(st.just(math.inf), st.floats(0.51, 10.0)))
     else:
-        state_age = draw(fresh_age)
+        state_age = draw(st.one_of(st.just(0.0), st.floats(0.0, DEFAULT.state_timeout_s)))
     if "scaling_age" in broken:
         scaling_age = draw(st.one_of(st.just(math.inf), st.floats(1.01, 10.0)))
     else:
         scaling_age = draw(st.one_of(st.just(0.0), st.floats(0.0, 1.0)))
     return {"program": program, "scaling": scaling, "state_age": state_age,
             "scaling_age": scaling_age, "min_scaling": min_scaling, "timeout": timeout,
-            "need_motion": draw(st.booleans())}
+            "need_motion": draw(st.sampled_from([True] * 7 + [False]))}
 
 
 def test_command_gate_refuses_unless_running_scaled_and_fresh() -> None:
@@ -438,12 +442,14 @@ def test_command_gate_refuses_unless_running_scaled_and_fresh() -> None:
             if program is not True:
                 failing["program"] = "robot_program_running"
             if scaling is None:
-                failing["scaling"] = "no speed scaling"
+                failing["scaling_missing"] = "no speed scaling"
             else:
                 if timeout > 0 and scaling_age > timeout:
                     failing["scaling_age"] = "speed scaling is stale"
-                if scaling <= 0.0 or scaling < min_scaling:
-                    failing["scaling"] = f"speed scaling is {scaling:.1f} %"
+                if scaling <= 0.0:
+                    failing["scaling_nonpositive"] = f"speed scaling is {scaling:.1f} %"
+                elif scaling < min_scaling:
+                    failing["scaling_low"] = f"speed scaling is {scaling:.1f} %"
         if not failing:
             counts["allowed"] += 1
             assert reason is None, (reason, situation)
@@ -455,7 +461,9 @@ def test_command_gate_refuses_unless_running_scaled_and_fresh() -> None:
         assert any(words in reason for words in failing.values()), (reason, failing)
 
     prop()
-    check_ran(name, counts, ("allowed", *(f"refused_{f}_alone" for f in GATE_FIELDS)))
+    check_ran(name, counts, ("allowed", *(f"refused_{f}_alone" for f in (
+        "program", "scaling_missing", "scaling_nonpositive", "scaling_low", "state_age",
+        "scaling_age"))))
 
 
 def test_driver_vectors_are_mapped_by_name_or_refused() -> None:

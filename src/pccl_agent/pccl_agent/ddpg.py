@@ -43,6 +43,7 @@ logger = logging.getLogger(__name__)
 
 BATCH_KEYS = ("obs", "action", "reward", "next_obs", "done")
 STAT_KEYS = ("critic_loss", "actor_loss", "q_mean")
+ALGORITHMS = ("ddpg", "td3")
 
 
 @dataclass
@@ -77,6 +78,15 @@ class DDPGConfig:
     torch_threads: int = 1
     """torch.set_num_threads at construction (0: leave torch's setting alone). Use 1 when
     several runs share the cores."""
+    algorithm: str = "ddpg"
+    """'ddpg' (the paper) or 'td3' (Fujimoto et al. 2018: DDPG plus clipped double Q,
+    target policy smoothing and delayed actor updates; ``pccl_agent.td3``)."""
+    target_noise: float = 0.2
+    """TD3: std of the Gaussian noise on the target policy's action."""
+    target_noise_clip: float = 0.5
+    """TD3: the target noise is clipped to +- this."""
+    policy_delay: int = 2
+    """TD3: critic updates per actor (and target) update."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -99,6 +109,10 @@ class DDPGConfig:
             ("norm_clip", self.norm_clip > 0.0, "must be > 0"),
             ("norm_eps", self.norm_eps > 0.0, "must be > 0"),
             ("torch_threads", self.torch_threads >= 0, "must be >= 0"),
+            ("algorithm", self.algorithm in ALGORITHMS, f"must be one of {ALGORITHMS}"),
+            ("target_noise", self.target_noise >= 0.0, "must be >= 0"),
+            ("target_noise_clip", self.target_noise_clip >= 0.0, "must be >= 0"),
+            ("policy_delay", self.policy_delay >= 1, "must be >= 1"),
         ]
         for name, ok, why in checks:
             value = getattr(self, name)
@@ -368,15 +382,22 @@ class DDPG:
 
     @classmethod
     def from_state_dict(cls, state: Mapping[str, Any]) -> DDPG:
-        """Build an agent (with the checkpoint's config) and load the checkpoint into it."""
+        """Build an agent (with the checkpoint's config and algorithm) and load it."""
         fields = {f.name for f in dataclasses.fields(DDPGConfig)}
         cfg = {k: v for k, v in state["config"].items() if k in fields}
         cfg["hidden"] = tuple(int(h) for h in cfg["hidden"])
-        agent = cls(
-            int(state["obs_dim"]),
-            int(state["act_dim"]),
-            DDPGConfig(**cfg),
-            seed=int(state["seed"]),
-        )
+        agent = make_agent(int(state["obs_dim"]), int(state["act_dim"]), DDPGConfig(**cfg),
+                           seed=int(state["seed"]))
         agent.load_state_dict(state)
         return agent
+
+
+def make_agent(obs_dim: int, act_dim: int, config: DDPGConfig | None = None,
+               seed: int = 0) -> DDPG:
+    """The agent ``config.algorithm`` names: DDPG, or TD3 (a DDPG subclass)."""
+    config = config or DDPGConfig()
+    if config.algorithm == "td3":
+        from pccl_agent.td3 import TD3
+
+        return TD3(obs_dim, act_dim, config, seed)
+    return DDPG(obs_dim, act_dim, config, seed)

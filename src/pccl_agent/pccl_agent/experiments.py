@@ -85,8 +85,14 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "cubic-action": ("dense", "pccl", ("task.action_power=3.0",)),
     "action-scale-0.1": ("dense", "pccl", ("task.action_scale=0.1",)),
     "utd-4x": ("dense", "pccl", ("ddpg.updates_per_epoch=256",)),
+    "td3": ("dense", "pccl", ("ddpg.algorithm=td3",)),
+    "eps-tightest": ("dense", "pccl", ("replay.epsilon_relabel=tightest",)),
+    "her+eps-tightest": ("dense", "pccl", ("replay.her_strategy=future",
+                                           "replay.epsilon_relabel=tightest")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
+    "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
+                                                   "replay.epsilon_relabel=tightest")),
 }
 """Issue 7's rows: name -> (reward, curriculum, --set items); same seeds and goals for all."""
 

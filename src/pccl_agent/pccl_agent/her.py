@@ -16,6 +16,7 @@ from pccl_agent.replay_buffer import ReplayBuffer
 from pccl_agent.task import ReachTask
 
 HER_STRATEGIES = ("none", "future", "final")
+EPSILON_RELABELS = ("none", "tightest", "loguniform")
 
 
 @dataclass
@@ -28,6 +29,19 @@ class ReplayConfig:
     her_k: int = 4
     """Relabelled goals per real one: a sampled transition is relabelled with probability
     k / (k + 1) (0.8 for k = 4, as in the HER paper)."""
+    epsilon_relabel: str = "none"
+    """Relabel the precision of sampled transitions too (after any goal relabelling), with
+    reward and done recomputed: 'tightest' gives a transition the smallest epsilon its
+    achieved pose satisfies, max(d_pos, d_orient) (floored at epsilon_min), when that is at
+    most epsilon_max, so the UVFA sees successes at every precision down to the floor;
+    'loguniform' draws epsilon log-uniformly in [epsilon_min, epsilon_max]. 'none': the
+    epsilon the transition was collected with (the paper)."""
+    epsilon_relabel_prob: float = 0.5
+    """Share of sampled transitions whose epsilon is relabelled."""
+    epsilon_min: float = 0.005
+    """Smallest epsilon relabelling gives (m and rad)."""
+    epsilon_max: float = 0.25
+    """Largest epsilon relabelling gives: the sparse curriculum's start."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -36,6 +50,15 @@ class ReplayConfig:
                              f"got '{self.her_strategy}'")
         if self.her_k < 1:
             raise ValueError(f"her_k must be >= 1, got {self.her_k}")
+        if self.epsilon_relabel not in EPSILON_RELABELS:
+            raise ValueError(f"epsilon_relabel must be one of {EPSILON_RELABELS}, "
+                             f"got '{self.epsilon_relabel}'")
+        if not (0.0 <= self.epsilon_relabel_prob <= 1.0):
+            raise ValueError(f"epsilon_relabel_prob must be in [0, 1], got "
+                             f"{self.epsilon_relabel_prob}")
+        if not (0.0 < self.epsilon_min < self.epsilon_max < float("inf")):
+            raise ValueError(f"need 0 < epsilon_min < epsilon_max, got {self.epsilon_min}, "
+                             f"{self.epsilon_max}")
 
     @property
     def relabel_probability(self) -> float:
@@ -69,6 +92,34 @@ def relabel(batch: dict[str, np.ndarray], idx: np.ndarray, buffer: ReplayBuffer,
     reward, success = task.compute_reward(achieved7, desired7, batch["epsilon"][chosen])
     batch["goal"][chosen] = task.encode_pose(desired7)
     batch["desired"][chosen] = desired7
+    batch["reward"][chosen] = reward
+    batch["done"][chosen] = success
+    return batch
+
+
+def relabel_epsilon(batch: dict[str, np.ndarray], task: ReachTask, config: ReplayConfig,
+                    rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Give a share of the sampled transitions a new epsilon, in place; return the batch.
+
+    The goal stays (real or hindsight); reward and done are recomputed for the new epsilon
+    with the task's vectorized ``compute_reward``, so every stored fact stays consistent.
+    """
+    if config.epsilon_relabel == "none":
+        return batch
+    n = len(batch["epsilon"])
+    chosen = rng.random(n) < config.epsilon_relabel_prob
+    draws = rng.random(n)  # drawn for every row: the stream does not depend on the mask
+    achieved7 = batch["achieved_next"][chosen].astype(np.float64)
+    desired7 = batch["desired"][chosen].astype(np.float64)
+    if config.epsilon_relabel == "tightest":
+        d_pos, d_orient = task.distances(achieved7, desired7)
+        tightest = np.maximum(np.maximum(d_pos, d_orient), config.epsilon_min)
+        new_eps = np.where(tightest <= config.epsilon_max, tightest, batch["epsilon"][chosen])
+    else:
+        lo, hi = np.log(config.epsilon_min), np.log(config.epsilon_max)
+        new_eps = np.exp(lo + draws[chosen] * (hi - lo))
+    reward, success = task.compute_reward(achieved7, desired7, new_eps)
+    batch["epsilon"][chosen] = new_eps
     batch["reward"][chosen] = reward
     batch["done"][chosen] = success
     return batch

@@ -17,7 +17,7 @@ import numpy as np
 
 from pccl_agent.checkpoint import CheckpointError, load_checkpoint
 from pccl_agent.config import ConfigError, ExperimentConfig, apply_overrides, load_yaml
-from pccl_agent.ddpg import DDPG
+from pccl_agent.ddpg import DDPG, make_agent
 from pccl_agent.task import ReachTask
 from pccl_msgs_py.arm import ArmState
 
@@ -113,7 +113,7 @@ def load_policy(path: str | Path, config_path: str | Path | None = None) -> Trai
     agent_state = state.get("agent")
     _check_agent_state(agent_state, task, ckpt)
     try:
-        agent = DDPG(task.obs_dim, task.act_dim, config.ddpg)
+        agent = make_agent(task.obs_dim, task.act_dim, config.ddpg)
         agent.load_state_dict(agent_state)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise PolicyError(f"{ckpt}: the agent state does not fit the run's config "

@@ -19,8 +19,8 @@ import numpy as np
 
 from pccl_agent.checkpoint import load_checkpoint, save_checkpoint
 from pccl_agent.config import ExperimentConfig
-from pccl_agent.ddpg import DDPG
-from pccl_agent.her import relabel
+from pccl_agent.ddpg import make_agent
+from pccl_agent.her import relabel, relabel_epsilon
 from pccl_agent.replay_buffer import ReplayBuffer
 from pccl_agent.rollout import EpisodeResult, replay_fields, run_episode
 from pccl_agent.task import ReachTask
@@ -60,7 +60,8 @@ class ScheduleEpsilon:
 
 def seeds_for(seed: int) -> dict[str, int]:
     """Independent child seeds of the master seed, one per random stream."""
-    names = ("goals", "explore", "replay", "torch", "sim", "her")  # append only: keeps seeds
+    names = ("goals", "explore", "replay", "torch", "sim", "her",  # append only: keeps seeds
+             "epsilon_relabel")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
@@ -84,11 +85,13 @@ class Trainer:
         self.eval_goals: list[Goal] = [eval_sampler.sample()
                                        for _ in range(config.train.eval_goals)]
         self.explore_rng = np.random.default_rng(seeds["explore"])
-        self.agent = DDPG(self.task.obs_dim, self.task.act_dim, config.ddpg, seed=seeds["torch"])
+        self.agent = make_agent(self.task.obs_dim, self.task.act_dim, config.ddpg,
+                                seed=seeds["torch"])
         # t / T (step index, episode length) locate an episode's later poses for HER.
         fields = {**replay_fields(self.task), "t": (), "T": ()}
         self.buffer = ReplayBuffer(config.train.buffer_size, fields, seed=seeds["replay"])
         self.her_rng = np.random.default_rng(seeds["her"])
+        self.epsilon_rng = np.random.default_rng(seeds["epsilon_relabel"])
         self.epoch = 0  # next epoch to run
         self.env_steps = 0
         self.wall_s = 0.0
@@ -134,6 +137,8 @@ class Trainer:
         b = self.buffer.get(idx)
         if self.config.replay.her_strategy != "none":
             b = relabel(b, idx, self.buffer, self.task, self.config.replay, self.her_rng)
+        if self.config.replay.epsilon_relabel != "none":
+            b = relabel_epsilon(b, self.task, self.config.replay, self.epsilon_rng)
         eps = b["epsilon"][:, None]
         return {"obs": np.concatenate([b["state"], b["goal"], eps], axis=1),
                 "next_obs": np.concatenate([b["next_state"], b["goal"], eps], axis=1),
@@ -210,7 +215,8 @@ class Trainer:
             "rng": {"goals": self.goal_sampler.rng.bit_generator.state,
                     "explore": self.explore_rng.bit_generator.state,
                     "replay": self.buffer.rng.bit_generator.state,
-                    "her": self.her_rng.bit_generator.state},
+                    "her": self.her_rng.bit_generator.state,
+                    "epsilon_relabel": self.epsilon_rng.bit_generator.state},
         })
         if self.config.train.persist_replay:
             save_checkpoint(self.run_dir / "replay.pt", self.buffer.state_dict())
@@ -224,6 +230,8 @@ class Trainer:
         self.buffer.rng.bit_generator.state = state["rng"]["replay"]
         if "her" in state["rng"]:
             self.her_rng.bit_generator.state = state["rng"]["her"]
+        if "epsilon_relabel" in state["rng"]:
+            self.epsilon_rng.bit_generator.state = state["rng"]["epsilon_relabel"]
         self.epoch = int(state["epoch"])
         self.env_steps = int(state["env_steps"])
         self.wall_s = float(state["wall_s"])
