@@ -24,6 +24,7 @@ from pccl_msgs_py.contract import (
     CURRICULUM_TOPIC,
     EPOCH_TOPIC,
     EPSILON_TOPIC,
+    TRAIN_SUCCESS_TOPIC,
 )
 from pccl_msgs_py.qos import LATCHED_QOS
 
@@ -208,3 +209,50 @@ def test_restarted_node_republishes_for_the_latched_epoch(client: Client,
                       "the restarted node's epsilon (no new epoch sent)", second)
     assert [list(p.data) for p in client.pairs] == [[4.0, expected]]
     assert client.epsilons == [expected]
+
+
+ADAPTIVE = ScheduleConfig(kind="adaptive", e0=0.2, em=0.05, adaptive_target=0.5,
+                          adaptive_window=2, adaptive_factor=0.5)
+ADAPTIVE_ARGS = ["--ros-args", "-p", "kind:=adaptive", "-p", "e0:=0.2", "-p", "em:=0.05",
+                 "-p", "adaptive_target:=0.5", "-p", "adaptive_window:=2",
+                 "-p", "adaptive_factor:=0.5"]
+
+
+def test_adaptive_node_answers_from_the_latched_success_history(client: Client,
+                                                                node_processes) -> None:
+    success_pub = client.node.create_publisher(Float64MultiArray, TRAIN_SUCCESS_TOPIC,
+                                               LATCHED_QOS)
+    proc = node_processes.start(MODULE, *ADAPTIVE_ARGS, env=LOG_ENV)
+    client.wait_for_curriculum_node(proc)
+    client.spin_until(lambda: success_pub.get_subscription_count() >= 1,
+                      "the node to subscribe the success history", proc)
+    client.announce(0, proc, 0.2)  # epoch 0 needs no history
+    history = [0.9, 0.8]  # a good window of 2 -> epoch 2 trains at 0.1
+    success_pub.publish(Float64MultiArray(data=history))
+    client.spin_for(0.3)
+    client.announce(2, proc, epsilon_at(ADAPTIVE, 2, history))
+    assert client.epsilons[-1] == 0.1
+
+    # Epoch first, history later: the node waits for the history, then answers.
+    n_pairs = len(client.pairs)
+    client.epoch_pub.publish(Int64(data=4))
+    client.spin_for(0.5)
+    assert len(client.pairs) == n_pairs, "answered epoch 4 without its history"
+    history += [1.0, 1.0]
+    success_pub.publish(Float64MultiArray(data=history))
+    client.spin_until(lambda: len(client.pairs) > n_pairs, "the deferred epsilon", proc)
+    assert list(client.pairs[-1].data) == [4.0, epsilon_at(ADAPTIVE, 4, history)] == [4.0, 0.05]
+
+    success_pub.publish(Float64MultiArray(data=[2.0]))  # not a success rate: ignored
+    client.spin_for(0.3)
+    client.announce(4, proc, 0.05)  # still answered from the good history
+    success_pub.publish(Float64MultiArray(data=history))  # the latched value is the last one
+
+    # A restarted node rebuilds the same value from the two latched topics alone.
+    node_processes.stop(proc)
+    client.pairs.clear()
+    second = node_processes.start(MODULE, *ADAPTIVE_ARGS, env=LOG_ENV)
+    client.spin_until(lambda: client.pairs, "the restarted adaptive node's epsilon", second)
+    assert [list(p.data) for p in client.pairs] == [[4.0, 0.05]]
+    _, err = node_processes.stop(second)
+    assert second.returncode == 0, err

@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pccl_curriculum.schedules import (
+    EPOCH_KINDS,
     KINDS,
     ScheduleConfig,
     ScheduleConfigError,
@@ -26,7 +27,7 @@ PARAMS_FILE = Path(__file__).parents[1] / "src/pccl_curriculum/config/curriculum
 
 
 @st.composite
-def configs(draw: st.DrawFn, kinds: tuple[str, ...] = KINDS) -> ScheduleConfig:
+def configs(draw: st.DrawFn, kinds: tuple[str, ...] = EPOCH_KINDS) -> ScheduleConfig:
     """Random valid configs, em == e0 included, tiny and large s, steps above and below s."""
     em = draw(st.floats(1e-4, 1.0))
     gap = draw(st.one_of(st.just(0.0), st.floats(1e-9, 2.0)))
@@ -254,3 +255,56 @@ def test_schedules_never_import_rclpy() -> None:
         "assert not [m for m in sys.modules if m.startswith('rclpy.')]\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+# --- the adaptive kind --------------------------------------------------------------------
+ADAPTIVE = ScheduleConfig(kind="adaptive", e0=0.2, em=0.05, adaptive_target=0.5,
+                          adaptive_window=3, adaptive_factor=0.5)
+
+
+def test_adaptive_tightens_only_after_a_successful_window() -> None:
+    from pccl_curriculum.schedules import adaptive_epsilons
+
+    successes = [0.9, 0.9, 0.9,  # window 1 full and good -> 0.1 from epoch 3
+                 0.0, 0.9, 0.9,  # mean 0.6 >= 0.5 -> 0.05 (floored at em) from epoch 6
+                 1.0, 1.0, 1.0]  # at em: stays
+    eps = adaptive_epsilons(ADAPTIVE, successes)
+    np.testing.assert_allclose(eps, [0.2, 0.2, 0.2, 0.1, 0.1, 0.1, 0.05, 0.05, 0.05, 0.05])
+    slow = adaptive_epsilons(ADAPTIVE, [0.4] * 9)  # never good enough
+    np.testing.assert_array_equal(slow, np.full(10, 0.2))
+    assert epsilon_at(ADAPTIVE, 3, successes) == 0.1
+    assert epsilon_at(ADAPTIVE, 0) == 0.2  # the first epoch needs no history
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(0.0, 1.0), max_size=120), st.floats(0.05, 1.0),
+       st.integers(1, 12), st.floats(0.1, 0.95))
+def test_adaptive_is_monotone_bounded_and_causal(successes: list[float], target: float,
+                                                 window: int, factor: float) -> None:
+    from pccl_curriculum.schedules import adaptive_epsilons
+
+    c = ScheduleConfig(kind="adaptive", e0=0.25, em=0.02, adaptive_target=target,
+                       adaptive_window=window, adaptive_factor=factor)
+    eps = adaptive_epsilons(c, successes)
+    assert eps[0] == 0.25
+    assert np.all(np.diff(eps) <= 0) and np.all(eps >= 0.02) and np.all(eps <= 0.25)
+    for k in range(len(successes) + 1):  # eps(k) depends on epochs before k only
+        assert epsilon_at(c, k, successes[:k] + [0.5] * 3) == eps[k]
+
+
+def test_adaptive_refuses_missing_or_invalid_history() -> None:
+    from pccl_curriculum.schedules import adaptive_epsilons
+
+    with pytest.raises(ValueError, match="needs the training success"):
+        epsilon_at(ADAPTIVE, 5, [1.0] * 4)
+    with pytest.raises(ValueError, match="needs the training success"):
+        epsilon_at(ADAPTIVE, 1)
+    for bad in ([1.5], [float("nan")], [-0.1]):
+        with pytest.raises(ValueError, match="success rates"):
+            adaptive_epsilons(ADAPTIVE, bad)
+    with pytest.raises(ScheduleConfigError, match="adaptive"):
+        epsilon_curve(ADAPTIVE, np.arange(3))
+    for field, value in (("adaptive_target", 0.0), ("adaptive_factor", 1.0),
+                         ("adaptive_window", 0)):
+        with pytest.raises(ScheduleConfigError, match=field):
+            dataclasses.replace(ADAPTIVE, **{field: value}).validate()

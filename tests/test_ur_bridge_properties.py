@@ -134,11 +134,11 @@ PERMUTED_NAMES = st.permutations(list(JOINT_NAMES))
 NAME_POOL = [*JOINT_NAMES, "ur_shoulder_pan_joint", "elbow", "", "wrist_4_joint",
              "gripper_joint", "SHOULDER_PAN_JOINT"]
 NAMES = st.one_of(
-    st.permutations(list(JOINT_NAMES)),
-    st.permutations(list(JOINT_NAMES)).map(lambda p: [*p[:5], p[0]]),  # duplicate, one missing
-    st.permutations(list(JOINT_NAMES)).map(lambda p: list(p[:5])),  # one missing
-    st.permutations(list(JOINT_NAMES)).map(lambda p: [*p, "gripper_joint"]),  # an extra joint
-    st.lists(st.sampled_from(NAME_POOL), max_size=8),
+    PERMUTED_NAMES,
+    PERMUTED_NAMES.map(lambda p: [*p[:5], p[0]]),  # a duplicate, one missing
+    PERMUTED_NAMES.map(lambda p: list(p[:5])),  # one missing
+    PERMUTED_NAMES.map(lambda p: [*p, "gripper_joint"]),  # an extra joint
+    st.lists(st.sampled_from(NAME_POOL), max_size=8),  # unknown, prefixed, empty, repeated
 )
 
 

@@ -6,6 +6,7 @@ no ``launch``); on a ROS install ``train.launch.py`` starts the same nodes inste
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 import signal
@@ -47,8 +48,8 @@ def curriculum_node_args(config: ExperimentConfig) -> list[str]:
     """ROS arguments carrying the run's schedule to curriculum_node."""
     args = ["--ros-args"]
     c = config.curriculum
-    for name in ("kind", "e0", "em", "decay_epochs", "alpha", "steps"):
-        args += _param(name, getattr(c, name))
+    for field in dataclasses.fields(c):  # every ScheduleConfig field, so none is forgotten
+        args += _param(field.name, getattr(c, field.name))
     if config.train.namespace:
         args += ["-r", f"__ns:={config.train.namespace}"]
     return args

@@ -217,6 +217,8 @@ class RosEpsilonSource:
         self.recovery_timeout_s = recovery_timeout_s
         self.before_retry = None  # callable run before each recovery try
         self._epoch_pub = ros.node.create_publisher(Int64, contract.EPOCH_TOPIC, LATCHED_QOS)
+        self._success_pub = ros.node.create_publisher(
+            Float64MultiArray, contract.TRAIN_SUCCESS_TOPIC, LATCHED_QOS)
         ros.node.create_subscription(Float64MultiArray, contract.CURRICULUM_TOPIC,
                                      self._on_curriculum, LATCHED_QOS)
         self._received: dict[int, float] = {}
@@ -234,14 +236,18 @@ class RosEpsilonSource:
                                   f"subscribes {contract.EPOCH_TOPIC} or publishes "
                                   f"{contract.CURRICULUM_TOPIC}")
 
-    def epsilon_for(self, epoch: int) -> float:
+    def epsilon_for(self, epoch: int, successes: list[float] | None = None) -> float:
         """Announce ``epoch`` and return the epsilon the curriculum node publishes for it.
+
+        ``successes`` (training success of the earlier epochs) is latched on
+        ``pccl/train_success`` first, for an adaptive curriculum.
 
         Never a stale value: only a ``[epoch, epsilon]`` pair for this very epoch counts.
         If the node is silent, wait up to ``recovery_timeout_s`` for it to come back (the
         epoch topic is latched, so a restarted node answers without a new announcement).
         """
         self._received.pop(epoch, None)
+        self._success_pub.publish(Float64MultiArray(data=[float(v) for v in successes or []]))
         self._epoch_pub.publish(Int64(data=int(epoch)))
         if not self.ros.spin_until(lambda: epoch in self._received, self.timeout_s):
             logger.warning("curriculum silent on %s for epoch %d; waiting up to %.0f s for it",

@@ -17,7 +17,7 @@ from typing import Protocol
 
 import numpy as np
 
-from pccl_agent.checkpoint import load_checkpoint, save_checkpoint
+from pccl_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from pccl_agent.config import ExperimentConfig
 from pccl_agent.ddpg import make_agent
 from pccl_agent.her import relabel, relabel_epsilon
@@ -43,8 +43,9 @@ EVAL_SEED_OFFSET = 1_000_003
 class EpsilonSource(Protocol):
     """Where the precision of an epoch comes from."""
 
-    def epsilon_for(self, epoch: int) -> float:
-        """Epsilon to train epoch ``epoch`` with."""
+    def epsilon_for(self, epoch: int, successes: list[float]) -> float:
+        """Epsilon to train epoch ``epoch`` with; ``successes`` are the training success
+        rates of epochs 0..epoch-1 (an adaptive curriculum is a function of them)."""
         ...
 
 
@@ -54,8 +55,8 @@ class ScheduleEpsilon:
 
     config: object
 
-    def epsilon_for(self, epoch: int) -> float:
-        return epsilon_at(self.config, epoch)
+    def epsilon_for(self, epoch: int, successes: list[float]) -> float:
+        return epsilon_at(self.config, epoch, successes)
 
 
 def seeds_for(seed: int) -> dict[str, int]:
@@ -97,6 +98,7 @@ class Trainer:
         self.wall_s = 0.0
         self._clock_origin = time.perf_counter()
         self.last_eval: float | None = None
+        self.train_successes: list[float] = []  # per epoch, for an adaptive curriculum
         self.arm_interruptions = 0  # episodes dropped because the arm went silent
 
     # -- rollouts ----------------------------------------------------------------------
@@ -146,7 +148,7 @@ class Trainer:
 
     def train_epoch(self, epoch: int) -> dict[str, float | int | str]:
         """Collect ``episodes_per_epoch`` episodes at this epoch's epsilon, then update."""
-        epsilon = float(self.epsilon_source.epsilon_for(epoch))
+        epsilon = float(self.epsilon_source.epsilon_for(epoch, self.train_successes[:epoch]))
         cfg = self.config.train
         successes = 0
         for _ in range(cfg.episodes_per_epoch):
@@ -171,6 +173,7 @@ class Trainer:
             eval_success, eval_pos, eval_orient = ev["success"], ev["pos_err"], ev["orient_err"]
             self.last_eval = ev["success"]
         self.wall_s = time.perf_counter() - self._clock_origin
+        self.train_successes.append(successes / cfg.episodes_per_epoch)
         return {"epoch": epoch, "epsilon": epsilon,
                 "train_success": successes / cfg.episodes_per_epoch,
                 "eval_success": eval_success, "env_steps": self.env_steps,
@@ -211,6 +214,7 @@ class Trainer:
             "env_steps": self.env_steps,
             "wall_s": self.wall_s,
             "last_eval": self.last_eval,
+            "train_successes": list(self.train_successes),
             "agent": self.agent.state_dict(),
             "rng": {"goals": self.goal_sampler.rng.bit_generator.state,
                     "explore": self.explore_rng.bit_generator.state,
@@ -236,10 +240,26 @@ class Trainer:
         self.env_steps = int(state["env_steps"])
         self.wall_s = float(state["wall_s"])
         self.last_eval = state["last_eval"]
+        self.train_successes = [float(v) for v in state.get("train_successes", [])]
+        if len(self.train_successes) != self.epoch:
+            self.train_successes = successes_from_metrics(self.run_dir / "metrics.csv",
+                                                          self.epoch)
         replay = self.run_dir / "replay.pt"
         if self.config.train.persist_replay and replay.exists():
             self.buffer.load_state_dict(load_checkpoint(replay))
         truncate_metrics(self.run_dir / "metrics.csv", self.epoch)
+
+
+def successes_from_metrics(path: Path, epochs_done: int) -> list[float]:
+    """Training success of epochs 0..epochs_done-1 from metrics.csv (older checkpoints)."""
+    if not path.exists():
+        raise CheckpointError(f"{path} is missing: cannot rebuild the training successes")
+    with path.open(newline="") as fh:
+        rows = {int(r["epoch"]): float(r["train_success"]) for r in csv.DictReader(fh)}
+    missing = [k for k in range(epochs_done) if k not in rows]
+    if missing:
+        raise CheckpointError(f"{path} lacks the training success of epochs {missing[:5]}...")
+    return [rows[k] for k in range(epochs_done)]
 
 
 def truncate_metrics(path: Path, epochs_done: int) -> None:

@@ -9,6 +9,10 @@ publishes, both latched:
   can check that its epsilon belongs to the epoch it announced;
 - ``pccl/epsilon`` (std_msgs/Float64) ``eps(k)``, the fixed contract.
 
+With ``kind: adaptive`` the epsilon of epoch ``k`` depends on the training success of epochs
+0..k-1, which the agent latches on ``pccl/train_success`` before announcing ``k``; the node
+answers once it holds that history (the two topics may arrive in either order).
+
 Nothing is published before the first epoch arrives: the agent always announces one, and a
 value for a guessed epoch could be taken for the real one. Because the agent latches its epoch,
 a restarted curriculum node receives the current epoch at once and re-publishes its epsilon.
@@ -20,6 +24,7 @@ parameters.
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Sequence
 from dataclasses import fields
@@ -36,6 +41,7 @@ from pccl_msgs_py.contract import (
     CURRICULUM_TOPIC,
     EPOCH_TOPIC,
     EPSILON_TOPIC,
+    TRAIN_SUCCESS_TOPIC,
 )
 from pccl_msgs_py.params import InvalidParameterError, declare_config, describe_config
 from pccl_msgs_py.qos import LATCHED_QOS
@@ -69,11 +75,15 @@ class CurriculumNode(Node):
             raise CurriculumConfigError(str(exc)) from exc
         self._warn_unknown_overrides()
         self._last_epoch: int | None = None
+        self._successes: list[float] = []  # training success of epochs 0..n-1 (adaptive)
+        self._pending_epoch: int | None = None  # announced before its history arrived
         self._curriculum_pub = self.create_publisher(
             Float64MultiArray, CURRICULUM_TOPIC, LATCHED_QOS
         )
         self._epsilon_pub = self.create_publisher(Float64, EPSILON_TOPIC, LATCHED_QOS)
         self._epoch_sub = self.create_subscription(Int64, EPOCH_TOPIC, self._on_epoch, LATCHED_QOS)
+        self._success_sub = self.create_subscription(
+            Float64MultiArray, TRAIN_SUCCESS_TOPIC, self._on_successes, LATCHED_QOS)
         self.get_logger().info(f"schedule {self._config}; waiting for epochs on {EPOCH_TOPIC}")
 
     @property
@@ -106,7 +116,26 @@ class CurriculumNode(Node):
         if epoch < 0:
             self.get_logger().warning(f"ignoring negative epoch {epoch} on {EPOCH_TOPIC}")
             return
-        epsilon = epsilon_at(self._config, epoch)
+        if self._config.kind == "adaptive" and len(self._successes) < epoch:
+            self._pending_epoch = epoch  # answered when the history arrives
+            return
+        self._publish(epoch)
+
+    def _on_successes(self, msg: Float64MultiArray) -> None:
+        """Keep the latest success history; answer an epoch that was waiting for it."""
+        data = [float(v) for v in msg.data]
+        if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in data):
+            self.get_logger().warning(f"ignoring a {TRAIN_SUCCESS_TOPIC} message with values "
+                                      "outside [0, 1]")
+            return
+        self._successes = data
+        pending = self._pending_epoch
+        if pending is not None and len(data) >= pending:
+            self._pending_epoch = None
+            self._publish(pending)
+
+    def _publish(self, epoch: int) -> None:
+        epsilon = epsilon_at(self._config, epoch, self._successes)
         pair = Float64MultiArray()
         pair.layout.dim = [MultiArrayDimension(label=CURRICULUM_LAYOUT_LABEL, size=2, stride=2)]
         pair.data = [float(epoch), epsilon]
@@ -130,6 +159,8 @@ def format_help(prog: str = "python -m pccl_curriculum.curriculum_node") -> str:
         f"For each epoch received on {EPOCH_TOPIC} (std_msgs/Int64) it publishes, latched:",
         f"  {CURRICULUM_TOPIC}  std_msgs/Float64MultiArray [epoch, epsilon]",
         f"  {EPSILON_TOPIC}     std_msgs/Float64 epsilon",
+        f"kind adaptive also reads {TRAIN_SUCCESS_TOPIC} (std_msgs/Float64MultiArray, the",
+        "training success rate of every earlier epoch, latched by the agent).",
         "Floats need a decimal point (e0:=1.0, not e0:=1); parameters are read at startup.",
         "",
         "power: eps(k) = em + ((s - k)/s)^alpha (e0 - em) for 0 <= k <= s (s = decay_epochs),",

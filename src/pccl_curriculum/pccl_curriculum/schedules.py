@@ -11,6 +11,13 @@ falls from 1 at ``k = 0`` to 0 at ``k = s`` and stays 0 after. That one form giv
 the same guarantees, exactly and not just up to rounding: ``eps(0) == e0`` (except
 ``constant``), ``eps(s) == em``, ``eps(k > s) == em``, and ``eps`` never increases with ``k``.
 
+The ``adaptive`` kind is not a function of the epoch alone: it tightens epsilon by
+``adaptive_factor`` whenever the training episodes of the last ``adaptive_window`` epochs at
+the current epsilon succeeded at least ``adaptive_target`` of the time (no extra evaluation
+episodes), never below ``em``; so eps(k) is a function of the success rates of epochs
+0..k-1, which the caller passes (``epsilon_at(config, k, successes)``). It is monotone
+non-increasing and bounded in [em, e0] by construction.
+
 This module is ROS-free on purpose (the trainer and the plots use it without rclpy); the
 node in ``curriculum_node`` is a thin adapter over it.
 """
@@ -19,12 +26,15 @@ from __future__ import annotations
 
 import math
 import operator
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-KINDS: tuple[str, ...] = ("power", "linear", "exponential", "step", "constant")
+KINDS: tuple[str, ...] = ("power", "linear", "exponential", "step", "constant", "adaptive")
 """Schedule kinds ``ScheduleConfig.kind`` accepts."""
+EPOCH_KINDS: tuple[str, ...] = KINDS[:-1]
+"""The kinds that are a function of the epoch alone (all but adaptive)."""
 
 EXPONENTIAL_FINAL_GAP = 0.01
 """Fraction of ``e0 - em`` the exponential schedule still has left just before ``k = s``."""
@@ -61,6 +71,13 @@ class ScheduleConfig:
     """Exponent of the power schedule; < 1 decays slowly at first, > 1 quickly; > 0."""
     steps: int = 5
     """Number of plateaus above em in the step schedule (equal drops of (e0-em)/steps); >= 1."""
+    adaptive_target: float = 0.5
+    """adaptive: training success rate (over the window) that earns a tighter epsilon."""
+    adaptive_window: int = 10
+    """adaptive: epochs trained at one epsilon before it may tighten (their mean success is
+    compared with adaptive_target); >= 1."""
+    adaptive_factor: float = 0.8
+    """adaptive: each tightening multiplies epsilon by this (then floors it at em); in (0, 1)."""
 
     def validate(self) -> ScheduleConfig:
         """Raise ScheduleConfigError naming the first invalid field; return self if valid.
@@ -80,7 +97,13 @@ class ScheduleConfig:
             raise ScheduleConfigError(
                 "em", f"final precision em={self.em!r} must be <= initial e0={self.e0!r}"
             )
-        for name in ("decay_epochs", "steps"):
+        if not (0.0 < self.adaptive_target <= 1.0):
+            raise ScheduleConfigError("adaptive_target",
+                                      f"must be in (0, 1], got {self.adaptive_target!r}")
+        if not (0.0 < self.adaptive_factor < 1.0):
+            raise ScheduleConfigError("adaptive_factor",
+                                      f"must be in (0, 1), got {self.adaptive_factor!r}")
+        for name in ("decay_epochs", "steps", "adaptive_window"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
                 raise ScheduleConfigError(name, f"must be an integer, got {value!r}")
@@ -107,6 +130,9 @@ def _weights(config: ScheduleConfig, k: np.ndarray) -> np.ndarray:
         return 1.0 - level / n
     if config.kind == "constant":
         return np.zeros(k.shape)
+    if config.kind == "adaptive":
+        raise ScheduleConfigError("kind", "the adaptive schedule depends on the training "
+                                  "success: use epsilon_at(config, epoch, successes)")
     raise ScheduleConfigError("kind", f"unknown schedule {config.kind!r}; one of {KINDS}")
 
 
@@ -144,12 +170,40 @@ def epsilon_curve(config: ScheduleConfig, epochs: np.ndarray) -> np.ndarray:
     return np.where(w >= 1.0, e0, eps)
 
 
-def epsilon_at(config: ScheduleConfig, epoch: int) -> float:
+def adaptive_epsilons(config: ScheduleConfig, successes: Sequence[float]) -> np.ndarray:
+    """Epsilon of epochs 0..n for the training success rates of epochs 0..n-1 (n + 1 values).
+
+    eps(0) = e0; after each epoch, if at least ``adaptive_window`` epochs ran at the current
+    epsilon and the mean success of the last ``adaptive_window`` of them is at least
+    ``adaptive_target``, the next epoch gets max(em, eps * adaptive_factor).
+    """
+    config.validate()
+    rates = np.asarray(successes, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(rates)) or np.any((rates < 0) | (rates > 1)):
+        raise ValueError("training success rates must be finite and in [0, 1]")
+    eps = np.empty(len(rates) + 1)
+    eps[0] = current = float(config.e0)
+    window, since_change = int(config.adaptive_window), 0
+    for j in range(len(rates)):
+        since_change += 1
+        if since_change >= window and current > config.em and \
+                rates[j - window + 1: j + 1].mean() >= config.adaptive_target:
+            current = max(float(config.em), current * float(config.adaptive_factor))
+            since_change = 0
+        eps[j + 1] = current
+    return eps
+
+
+def epsilon_at(config: ScheduleConfig, epoch: int,
+               successes: Sequence[float] | None = None) -> float:
     """Return epsilon for one epoch (``epoch >= 0``; ints and numpy ints, no floats or bools).
+
+    ``successes`` (the training success rate of each earlier epoch) is needed by the
+    adaptive kind only, and then for at least the ``epoch`` epochs before this one.
 
     Raises:
         ScheduleConfigError: ``config`` is invalid.
-        ValueError: ``epoch`` is negative.
+        ValueError: ``epoch`` is negative, or the adaptive kind lacks earlier successes.
         TypeError: ``epoch`` is not an integer.
     """
     if isinstance(epoch, bool):
@@ -157,5 +211,11 @@ def epsilon_at(config: ScheduleConfig, epoch: int) -> float:
     k = operator.index(epoch)
     if k < 0:
         raise ValueError(f"epoch must be >= 0, got {k}")
+    if config.kind == "adaptive":
+        have = 0 if successes is None else len(successes)
+        if have < k:
+            raise ValueError(f"the adaptive schedule needs the training success of the {k} "
+                             f"epochs before epoch {k}, got {have}")
+        return float(adaptive_epsilons(config, list(successes or [])[:k])[k])
     return float(epsilon_curve(config, np.array([k], dtype=np.int64))[0])
 

@@ -30,6 +30,10 @@ CURRICULUM_TOPIC = "pccl/curriculum"
 Float64 on ``pccl/epsilon`` carries no epoch; this pair lets the agent check that the epsilon
 it holds is the one for the epoch it announced. Published just before ``pccl/epsilon``.
 """
+TRAIN_SUCCESS_TOPIC = "pccl/train_success"
+"""std_msgs/Float64MultiArray, agent -> curriculum, latched: the training success rate of
+every epoch so far (``data[j]`` = epoch j), published before each epoch is announced. The
+adaptive schedule is a function of it, so a restarted curriculum node needs no state."""
 CURRICULUM_LAYOUT_LABEL = "epoch,epsilon"
 """``layout.dim[0].label`` of the ``pccl/curriculum`` array (size 2, stride 2)."""
 GOAL_TOPIC = "pccl/goal"
