@@ -555,8 +555,12 @@ class Bridge:
         self.node._on_increment(msg)
 
     def base(self) -> np.ndarray:
+        """The documented base of the next step: the last reached target while the arm is
+        within goal_tolerance of it, else where the arm is."""
         n = self.node
-        return (n._measured.position if n._setpoint is None else n._setpoint).copy()
+        if n._setpoint is None or np.max(np.abs(n._measured.position - n._setpoint)) > TOL:
+            return n._measured.position.copy()
+        return n._setpoint.copy()
 
     def snapshot(self) -> tuple:
         n = self.node
@@ -811,11 +815,8 @@ def test_node_ignores_malformed_driver_joint_states(bridge: Bridge) -> None:
     check_ran(name, counts, ("accepted", "ignored"))
 
 
-# --- bugs found by these properties (strict xfail: remove the marker with the fix) ------------
-@pytest.mark.xfail(strict=True, reason="BUG: an arm outside the bridge's joint limits is "
-                   "snapped onto them in one step, however far (plan_step clamps the target, "
-                   "not the step)")
-def test_known_bug_an_arm_outside_the_limits_moves_more_than_one_step() -> None:
+# --- bugs these properties found, fixed: kept as regression tests ----------------------------
+def test_an_arm_outside_the_limits_never_moves_more_than_one_step() -> None:
     # shoulder_pan at -4.0 rad: inside the UR5e's +-2 pi, outside the bridge's +-pi (the node
     # itself warns that the arm can start there); the agent commands -0.3 rad, away from the
     # limit.
@@ -824,15 +825,15 @@ def test_known_bug_an_arm_outside_the_limits_moves_more_than_one_step() -> None:
     measured[0] = -4.0
     increment = np.array([-0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
     plan = env.plan_step(measured, measured, increment)
-    # Today: accepted with target[0] = -pi, a 0.86 rad move the other way (> max_step 0.52).
+    # Was: accepted with target[0] = -pi, a 0.86 rad move the other way (> max_step 0.52).
     assert plan.target is None or (
         np.max(np.abs(plan.target - measured)) <= env.config.max_step + 1e-12), plan.target
+    assert plan.target is None or plan.target[0] == -4.0  # never further out
+    back = env.plan_step(measured, measured, np.array([0.3, 0, 0, 0, 0, 0]))
+    assert back.target is not None and back.target[0] == pytest.approx(-3.7)  # back in: ok
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: the node keeps the last reached target as the "
-                   "base of the next step even after the arm was moved without a command "
-                   "(e.g. jogged while the program was stopped)")
-def test_known_bug_a_step_after_the_arm_was_moved_jumps_back(bridge: Bridge) -> None:
+def test_a_step_after_the_arm_was_moved_starts_where_the_arm_is(bridge: Bridge) -> None:
     n = bridge.node
     bridge.send(JOINT_NAMES, np.full(NUM_JOINTS, 0.1), ns_to_stamp(1))
     bridge.arrive()
@@ -846,5 +847,5 @@ def test_known_bug_a_step_after_the_arm_was_moved_jumps_back(bridge: Bridge) -> 
     bridge.send(JOINT_NAMES, np.zeros(NUM_JOINTS), ns_to_stamp(2))  # "stay where you are"
     assert len(bridge.trajectories) == before[0] + 1
     sent = np.array(bridge.trajectories[-1].points[0].positions)
-    # Today: the trajectory goes to the old setpoint, 1 rad from where the arm is.
+    # Was: the trajectory went to the old setpoint, 1 rad from where the arm is.
     assert np.max(np.abs(sent - jogged)) <= bridge.cfg.max_step + 1e-12, sent - jogged

@@ -415,7 +415,10 @@ class SafetyEnvelope:
                 return StepPlan(None, f"target outside the bridge's {limit_reason}",
                                 step_clamped, True, tuple(notes))
             notes.append(f"target clamped onto the bridge's {limit_reason}")
-        target = np.clip(raw, self.lower, self.upper)
+        # A joint already outside the bridge's limits (the arm may start there) may move
+        # back towards them, at most one step, but never further out: clip to the limits
+        # widened to include the base, so |target - base| <= |cut| <= max_step always.
+        target = np.clip(raw, np.minimum(self.lower, base), np.maximum(self.upper, base))
         reason = self.path_violation(measured, target)
         if reason is not None:
             return StepPlan(None, reason, step_clamped, limit_clamped, tuple(notes))

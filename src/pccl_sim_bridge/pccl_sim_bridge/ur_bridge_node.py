@@ -374,8 +374,12 @@ class UrBridgeNode(Node):
             self._refuse(stamp_ns, reason)
             return
         measured = self._measured
-        base = (measured.position if cfg.dry_run or self._setpoint is None
-                else self._setpoint)
+        # The last reached target is the base of the next step (no drift from sensor noise)
+        # unless the arm is no longer there (jogged from the pendant while the program was
+        # stopped, pushed away, ...): then where it really is.
+        use_setpoint = (not cfg.dry_run and self._setpoint is not None and float(
+            np.max(np.abs(measured.position - self._setpoint))) <= cfg.goal_tolerance)
+        base = self._setpoint if use_setpoint else measured.position
         plan = self.envelope.plan_step(base, measured.position, increment)
         if plan.refused is not None:
             self._refuse(stamp_ns, plan.refused)
