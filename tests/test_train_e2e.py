@@ -73,6 +73,35 @@ def test_ros_and_inproc_transports_give_identical_transitions(ros_domain: int,
     assert without_wall_time(runs["ros"]) == without_wall_time(runs["inproc"])
 
 
+@pytest.mark.ros
+def test_adaptive_curriculum_follows_training_success_on_both_transports(
+        ros_domain: int, tmp_path: Path) -> None:
+    from pccl_curriculum.schedules import adaptive_epsilons
+
+    # e0 = 3.2 (m and rad): every goal is within it, so epoch 0 succeeds and the curriculum
+    # must tighten; later epochs at 1.6, 0.8 ... show whether it follows the real successes.
+    common = ["--epochs", "4", "--eval-every", "4", "--eval-goals", "2", "--buffer-size",
+              "5000", "--no-progress", "--seed", "3", "--curriculum", "adaptive",
+              "--e0", "3.2", "--em", "0.1", "--set", "curriculum.adaptive_window=1",
+              "--set", "curriculum.adaptive_target=0.5",
+              "--set", "curriculum.adaptive_factor=0.5"]
+    rows = {}
+    for transport in ("ros", "inproc"):
+        run_dir = tmp_path / transport
+        proc = run_train(*common, "--transport", transport, "--run-dir", str(run_dir))
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        rows[transport] = read_metrics(run_dir)
+    config = ScheduleConfig(kind="adaptive", e0=3.2, em=0.1, adaptive_window=1,
+                            adaptive_target=0.5, adaptive_factor=0.5)
+    successes = [float(r["train_success"]) for r in rows["inproc"]]
+    expected = adaptive_epsilons(config, successes)[:-1]
+    for transport in ("ros", "inproc"):
+        assert [float(r["epsilon"]) for r in rows[transport]] == expected.tolist(), transport
+    assert expected[1] < expected[0]  # it did tighten after the all-success first epoch
+    assert [r["train_success"] for r in rows["ros"]] == [r["train_success"]
+                                                         for r in rows["inproc"]]
+
+
 def test_malformed_yaml_is_refused_before_anything_starts(tmp_path: Path, capsys) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("train: [epochs: 3\n")
