@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import os
 import platform
 import statistics
@@ -21,7 +22,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from pccl_agent.ddpg import DDPG, DDPGConfig
+from pccl_agent.ddpg import DDPG, DDPGConfig, make_agent
 from pccl_agent.networks import Actor, Critic
 
 
@@ -118,10 +119,17 @@ def main() -> None:
     def run_train(n: int) -> None:
         agent_train.train(lambda _bs: batches[next(counter) % 16], n)
 
+    td3 = make_agent(args.obs_dim, args.act_dim,
+                     dataclasses.replace(cfg, algorithm="td3"), seed=0)
+
+    def run_td3(n: int) -> None:
+        td3.train(lambda _bs: batches[next(counter) % 16], n)
+
     variants: dict[str, Callable[[int], None]] = {
         "bare torch loop (default Adam, naive soft update)": run_bare,
         "DDPG.update (one call per update)": run_update,
         "DDPG.train (trainer path)": run_train,
+        "TD3.train (two critics, actor every 2nd update)": run_td3,
     }
     compile_s = None
     if args.compile:

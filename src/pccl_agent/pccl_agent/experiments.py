@@ -81,11 +81,13 @@ class Grid:
 ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "paper": ("dense", "pccl", ()),
     "normalize+quat": ("dense", "pccl", ("ddpg.normalize_inputs=true", "task.encoding=quat")),
+    "normalize": ("dense", "pccl", ("ddpg.normalize_inputs=true",)),
     "her-future": ("dense", "pccl", ("replay.her_strategy=future",)),
     "cubic-action": ("dense", "pccl", ("task.action_power=3.0",)),
     "action-scale-0.1": ("dense", "pccl", ("task.action_scale=0.1",)),
     "utd-4x": ("dense", "pccl", ("ddpg.updates_per_epoch=256",)),
     "td3": ("dense", "pccl", ("ddpg.algorithm=td3",)),
+    "adaptive-curriculum": ("dense", "adaptive", ()),
     "eps-tightest": ("dense", "pccl", ("replay.epsilon_relabel=tightest",)),
     "her+eps-tightest": ("dense", "pccl", ("replay.her_strategy=future",
                                            "replay.epsilon_relabel=tightest")),
