@@ -849,3 +849,16 @@ def test_a_step_after_the_arm_was_moved_starts_where_the_arm_is(bridge: Bridge) 
     sent = np.array(bridge.trajectories[-1].points[0].positions)
     # Was: the trajectory went to the old setpoint, 1 rad from where the arm is.
     assert np.max(np.abs(sent - jogged)) <= bridge.cfg.max_step + 1e-12, sent - jogged
+
+
+def test_implausible_driver_positions_are_ignored(bridge: Bridge) -> None:
+    """A reading far outside the UR5e's range (1000 rad) was accepted and made the next
+    command's path check take ~20,000 FK calls; it is refused now and changes nothing."""
+    n = bridge.node
+    bridge.ready()
+    old, old_time = n._measured, n._status.joint_state_time
+    crazy = Q0.copy()
+    crazy[0] = 1000.0
+    bridge.driver_joints(crazy)
+    assert n._measured is old and n._status.joint_state_time == old_time
+    bridge.serve_one()

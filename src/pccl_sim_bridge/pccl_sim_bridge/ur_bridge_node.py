@@ -91,7 +91,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pccl_msgs_py import contract
-from pccl_msgs_py.contract import JOINT_NAMES, NUM_JOINTS, ContractError
+from pccl_msgs_py.contract import JOINT_NAMES, NUM_JOINTS, POSITION_LIMITS, ContractError
 from pccl_msgs_py.conversions import (
     command_increment,
     joint_state_msg,
@@ -123,6 +123,8 @@ NODE_NAME = "ur_bridge_node"
 IDLE_AFTER_S = 0.5
 """With no command for this long, the node publishes its state at ``idle_publish_hz``."""
 HARDWARE_ID = "ur5e"
+PLAUSIBLE_MARGIN_RAD = 0.1
+"""Driver joint readings this far beyond the UR5e's joint range are refused as implausible."""
 MAX_TICK_PERIODS = 3.0
 """Most control periods one tick may advance a move's clock by (see ``_on_tick``)."""
 
@@ -325,6 +327,13 @@ class UrBridgeNode(Node):
                                       throttle_duration_sec=5.0)
             return
         if position is None:
+            return
+        if np.any(position < POSITION_LIMITS[:, 0] - PLAUSIBLE_MARGIN_RAD) or np.any(
+                position > POSITION_LIMITS[:, 1] + PLAUSIBLE_MARGIN_RAD):
+            # Not a UR5e pose: trusting it would also make the path check unbounded.
+            self.get_logger().warning(
+                f"ignoring the driver's joint_states: {np.round(position, 3).tolist()} is "
+                f"outside the UR5e's joint range", throttle_duration_sec=5.0)
             return
         now = time.monotonic()
         self._measured = Measured(position, velocity, effort, now)
