@@ -198,6 +198,9 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
                 ax.set_ylim(-0.02, 1.02)
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(loc="best", fontsize=8)
+            else:
+                ax.text(0.5, 0.5, "no runs in this grid", ha="center", va="center",
+                        transform=ax.transAxes, color="grey")
     fig.suptitle(title + "  (band: ± 1 std over seeds; dashed: curriculum reaches e_m)")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
