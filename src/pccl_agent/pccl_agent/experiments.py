@@ -86,6 +86,8 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "cubic-action": ("dense", "pccl", ("task.action_power=3.0",)),
     "action-scale-0.1": ("dense", "pccl", ("task.action_scale=0.1",)),
     "utd-4x": ("dense", "pccl", ("ddpg.updates_per_epoch=256",)),
+    "utd-4x-small-nets": ("dense", "pccl", ("ddpg.updates_per_epoch=256",
+                                            "ddpg.hidden=[256, 256]")),
     "td3": ("dense", "pccl", ("ddpg.algorithm=td3",)),
     "adaptive-curriculum": ("dense", "adaptive", ()),
     "eps-tightest": ("dense", "pccl", ("replay.epsilon_relabel=tightest",)),
