@@ -172,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--goal-index", type=int, default=None,
                    help="which goal of the stream (default: the first one the policy "
                         "reaches, else the first)")
+    p.add_argument("--min-steps", type=int, default=3,
+                   help="prefer a reached goal that takes at least this many steps, so "
+                        "the intermediate panels differ (default 3)")
     p.add_argument("--search", type=int, default=50,
                    help="goals tried when looking for a reached one (default 50)")
     p.add_argument("--size", default="480x400", metavar="WxH", help="panel size in pixels")
@@ -219,11 +222,15 @@ def main(argv: list[str] | None = None) -> int:
             index, reach = args.goal_index, record_reach(policy, arm, goals[-1], epsilon)
         else:
             index, reach = 0, None
+
+            def rank(r: Reach) -> tuple[bool, bool]:
+                return r.success, len(r.joints) - 1 >= args.min_steps
+
             for i, goal in enumerate(goals):
                 candidate = record_reach(policy, arm, goal, epsilon)
-                if reach is None or candidate.success:
+                if reach is None or rank(candidate) > rank(reach):
                     index, reach = i, candidate
-                if candidate.success:
+                if all(rank(candidate)):
                     break
     finally:
         arm.close()
