@@ -193,3 +193,49 @@ def test_invalid_task_config_names_the_field() -> None:
                          ({"action_power": float("nan")}, "action_power")):
         with pytest.raises(ValueError, match=name):
             ReachTask(TaskConfig(**kwargs))
+
+
+@pytest.mark.parametrize("encoding", ["rpy", "quat"])
+def test_goal_error_features_are_the_error_in_units_of_epsilon(encoding: str) -> None:
+    from pccl_agent.rotations import rpy_to_quat
+
+    task = ReachTask(TaskConfig(encoding=encoding, goal_error_features=True))
+    plain = ReachTask(TaskConfig(encoding=encoding))
+    assert task.obs_dim == plain.obs_dim + 6
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        tool = np.concatenate([rng.uniform(-0.5, 0.5, 3), rpy_to_quat(rng.uniform(-3, 3, 3))])
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = rng.uniform(0, 0.3)
+        turn = np.concatenate([axis * np.sin(angle / 2), [np.cos(angle / 2)]])
+        goal_q = quat_mul(turn, tool[3:])  # the goal is the tool turned by angle about axis
+        offset = rng.uniform(-0.05, 0.05, 3)
+        goal = np.concatenate([tool[:3] + offset, goal_q])
+        state_vec = np.concatenate([task.encode_pose(tool), rng.uniform(-1, 1, 6)])
+        goal_vec = task.encode_pose(goal)
+        error = task.goal_error(state_vec, goal_vec)
+        np.testing.assert_allclose(error[:3], offset, atol=1e-12)
+        np.testing.assert_allclose(error[3:], axis * angle, atol=1e-9)
+        eps = 0.02
+        obs = task.observation(state_vec, goal_vec, eps)
+        np.testing.assert_array_equal(obs[:plain.obs_dim],
+                                      plain.observation(state_vec, goal_vec, eps))
+        np.testing.assert_allclose(obs[plain.obs_dim:], np.clip(error / eps, -20, 20))
+        # success at eps is exactly "both feature norms <= 1" (geodesic distance)
+        d_pos, d_orient = task.distances(tool, goal)
+        assert np.linalg.norm(error[:3]) == pytest.approx(d_pos, abs=1e-12)
+        assert np.linalg.norm(error[3:]) == pytest.approx(d_orient, abs=1e-9)
+    batch = task.observation(np.tile(state_vec, (4, 1)), np.tile(goal_vec, (4, 1)),
+                             np.full(4, 0.02))
+    np.testing.assert_allclose(batch, np.tile(obs, (4, 1)))
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of xyzw quaternions (test helper, written independently)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz])

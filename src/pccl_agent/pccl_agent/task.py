@@ -52,6 +52,13 @@ class TaskConfig:
     """wrist_1 follows shoulder_lift and elbow (the paper's action equation)."""
     action_scale: float = MAX_STEP_RAD
     """Joint change (rad) of an action of 1; the paper's pi/6."""
+    goal_error_features: bool = False
+    """Also give the networks the goal error in units of epsilon: (goal - tool) position
+    and the rotation vector from tool to goal orientation, each divided by epsilon and
+    clipped to +-goal_error_clip. Success is exactly 'both norms <= 1' in these units, which
+    raw poses in metres (a 1 cm error is a 0.01 input change) hide from the networks."""
+    goal_error_clip: float = 20.0
+    """Clip of the goal-error features (only with goal_error_features)."""
     action_power: float = 1.0
     """Increment = action_scale * sign(a) * |a| ** action_power. 1 is the paper's linear
     map; 3 keeps full pi/6 steps at |a| = 1 but makes small actions (and the exploration
@@ -74,6 +81,8 @@ class TaskConfig:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
         if not (0 < self.action_scale <= MAX_STEP_RAD + 1e-12):
             raise ValueError(f"action_scale must be in (0, pi/6], got {self.action_scale}")
+        if not (math.isfinite(self.goal_error_clip) and self.goal_error_clip > 0):
+            raise ValueError(f"goal_error_clip must be > 0, got {self.goal_error_clip}")
         if not (math.isfinite(self.action_power) and 1.0 <= self.action_power <= 5.0):
             raise ValueError(f"action_power must be in [1, 5], got {self.action_power}")
 
@@ -88,6 +97,8 @@ class ReachTask:
         self.goal_dim = 3 + self.orient_dim
         self.state_dim = self.goal_dim + NUM_JOINTS
         self.obs_dim = self.state_dim + self.goal_dim + 1  # UVFA: + epsilon
+        if self.config.goal_error_features:
+            self.obs_dim += 6
         self.act_dim = NUM_JOINTS
 
     # -- encodings ---------------------------------------------------------------------
@@ -119,10 +130,35 @@ class ReachTask:
 
     def observation(self, state_vec: np.ndarray, goal_vec: np.ndarray,
                     epsilon: float | np.ndarray) -> np.ndarray:
-        """The UVFA input (..., obs_dim) = concat(state, goal, epsilon)."""
+        """The UVFA input (..., obs_dim) = concat(state, goal, epsilon[, goal error / eps])."""
         eps = np.asarray(epsilon, dtype=np.float64)[..., None] * np.ones(
             (*np.shape(state_vec)[:-1], 1))
-        return np.concatenate([state_vec, goal_vec, eps], axis=-1)
+        parts = [state_vec, goal_vec, eps]
+        if self.config.goal_error_features:
+            clip = self.config.goal_error_clip
+            parts.append(np.clip(self.goal_error(state_vec, goal_vec) / eps, -clip, clip))
+        return np.concatenate(parts, axis=-1)
+
+    def goal_error(self, state_vec: np.ndarray, goal_vec: np.ndarray) -> np.ndarray:
+        """(..., 6): goal minus tool position (m) and the rotation vector (rad) taking the
+        tool's orientation to the goal's, in base_link."""
+        state_vec = np.asarray(state_vec, dtype=np.float64)
+        goal_vec = np.asarray(goal_vec, dtype=np.float64)
+        tool = self.decode_pose(state_vec[..., :self.goal_dim])
+        goal = self.decode_pose(goal_vec)
+        # q_err = q_goal * conj(q_tool), xyzw; its rotation vector is 2 atan2(|v|, w) v/|v|.
+        x1, y1, z1, w1 = np.moveaxis(goal[..., 3:], -1, 0)
+        x2, y2, z2, w2 = np.moveaxis(tool[..., 3:] * np.array([-1.0, -1.0, -1.0, 1.0]), -1, 0)
+        w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+        v = np.stack([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                      w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=-1)
+        sign = np.where(w < 0, -1.0, 1.0)[..., None]  # the short way round
+        v, w = v * sign, np.abs(w)
+        norm = np.linalg.norm(v, axis=-1, keepdims=True)
+        angle = 2.0 * np.arctan2(norm, w[..., None])
+        rotvec = np.where(norm > 1e-12, v / np.maximum(norm, 1e-300) * angle, 2.0 * v)
+        return np.concatenate([goal[..., :3] - tool[..., :3], rotvec], axis=-1)
 
     # -- distances, success, reward ----------------------------------------------------
     def distances(self, achieved7: np.ndarray, desired7: np.ndarray

@@ -141,9 +141,9 @@ class Trainer:
             b = relabel(b, idx, self.buffer, self.task, self.config.replay, self.her_rng)
         if self.config.replay.epsilon_relabel != "none":
             b = relabel_epsilon(b, self.task, self.config.replay, self.epsilon_rng)
-        eps = b["epsilon"][:, None]
-        return {"obs": np.concatenate([b["state"], b["goal"], eps], axis=1),
-                "next_obs": np.concatenate([b["next_state"], b["goal"], eps], axis=1),
+        eps = b["epsilon"]
+        return {"obs": self.task.observation(b["state"], b["goal"], eps),
+                "next_obs": self.task.observation(b["next_state"], b["goal"], eps),
                 "action": b["action"], "reward": b["reward"], "done": b["done"]}
 
     def train_epoch(self, epoch: int) -> dict[str, float | int | str]:
@@ -161,8 +161,8 @@ class Trainer:
                                   T=np.full(steps, steps))
             if self.config.ddpg.normalize_inputs:
                 t = result.transitions
-                eps = t["epsilon"][:, None]
-                self.agent.update_normalizer(np.concatenate([t["state"], t["goal"], eps], 1))
+                self.agent.update_normalizer(
+                    self.task.observation(t["state"], t["goal"], t["epsilon"]))
             successes += result.success
             self.env_steps += result.steps
         stats = self.agent.train(self._sample, self.config.ddpg.updates_per_epoch)
