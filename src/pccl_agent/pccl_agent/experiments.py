@@ -81,21 +81,21 @@ class Grid:
 ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "paper": ("dense", "pccl", ()),
     "normalize+quat": ("dense", "pccl", ("ddpg.normalize_inputs=true", "task.encoding=quat")),
-    "normalize": ("dense", "pccl", ("ddpg.normalize_inputs=true",)),
     "her-future": ("dense", "pccl", ("replay.her_strategy=future",)),
     "cubic-action": ("dense", "pccl", ("task.action_power=3.0",)),
     "action-scale-0.1": ("dense", "pccl", ("task.action_scale=0.1",)),
     "utd-4x": ("dense", "pccl", ("ddpg.updates_per_epoch=256",)),
-    "utd-4x-small-nets": ("dense", "pccl", ("ddpg.updates_per_epoch=256",
-                                            "ddpg.hidden=[256, 256]")),
-    "td3": ("dense", "pccl", ("ddpg.algorithm=td3",)),
-    "adaptive-curriculum": ("dense", "adaptive", ()),
-    "eps-tightest": ("dense", "pccl", ("replay.epsilon_relabel=tightest",)),
-    "her+eps-tightest": ("dense", "pccl", ("replay.her_strategy=future",
-                                           "replay.epsilon_relabel=tightest")),
     "goal-error": ("dense", "pccl", ("task.goal_error_features=true",)),
     "goal-error+eps-tightest": ("dense", "pccl", ("task.goal_error_features=true",
                                                   "replay.epsilon_relabel=tightest")),
+    "td3": ("dense", "pccl", ("ddpg.algorithm=td3",)),
+    "adaptive-curriculum": ("dense", "adaptive", ()),
+    "eps-tightest": ("dense", "pccl", ("replay.epsilon_relabel=tightest",)),
+    "normalize": ("dense", "pccl", ("ddpg.normalize_inputs=true",)),
+    "her+eps-tightest": ("dense", "pccl", ("replay.her_strategy=future",
+                                           "replay.epsilon_relabel=tightest")),
+    "utd-4x-small-nets": ("dense", "pccl", ("ddpg.updates_per_epoch=256",
+                                            "ddpg.hidden=[256, 256]")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
@@ -106,9 +106,10 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
 
 def paper_grid(seeds: int, epochs: int, eval_every: int) -> Grid:
     """Reward {dense, sparse} x method {ddpg, pccl} x seeds 0..seeds-1."""
+    # Seed-major: an interrupted grid has every cell at its first seeds, not some cells full.
     specs = [RunSpec(f"{reward}/{method}", reward, curriculum, seed, epochs, eval_every)
-             for reward in REWARDS for method, curriculum in METHODS.items()
-             for seed in range(seeds)]
+             for seed in range(seeds) for reward in REWARDS
+             for method, curriculum in METHODS.items()]
     return Grid("paper" if epochs == PAPER_EPOCHS else f"paper-{epochs}ep", specs)
 
 
