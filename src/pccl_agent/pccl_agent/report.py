@@ -301,9 +301,14 @@ def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:
 
 
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
+    from pccl_agent.experiments import ABLATIONS
+
     groups: dict[str, list[Run]] = {}
     for r in runs:
         groups.setdefault(r.group, []).append(r)
+    order = list(ABLATIONS)  # the runner's row order; unknown rows last, by name
+    groups = dict(sorted(groups.items(), key=lambda kv: (
+        order.index(kv[0]) if kv[0] in order else len(order), kv[0])))
     cells = {g: cell_summary(rs) for g, rs in groups.items()}
     epochs = max(int(r.config["train"]["epochs"]) for r in runs)
     head = " | ".join(f"{e:g}" for e in LADDER)
@@ -320,7 +325,10 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
                      f"| {len(c['seeds'])} | {rungs} | "
                      f"{fmt_ms(c['median_pos_err_kinematic'], 3)} | "
                      f"{fmt_duration(c['wall_s']['mean'])} | {c['env_steps']['mean']:,.0f} |")
-    lines += ["", "Success on the kinematic arm, 100 fresh goals per precision.", ""]
+    lines += ["", "Success on the kinematic arm, 100 fresh goals per precision. Wall time is "
+              "each run's own, measured while other runs and test sessions shared the two "
+              "cores, so it moves by up to ~2x with the load; compare learning by the ladder "
+              "and env steps, and costs by `docs/benchmarks.md`.", ""]
     return lines, {"kind": "ablations", "epochs": epochs, "cells": cells}
 
 
