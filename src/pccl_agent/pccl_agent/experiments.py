@@ -96,6 +96,9 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                                            "replay.epsilon_relabel=tightest")),
     "utd-4x-small-nets": ("dense", "pccl", ("ddpg.updates_per_epoch=256",
                                             "ddpg.hidden=[256, 256]")),
+    "utd-4x-small-nets+goal-error+eps-tightest": (
+        "dense", "pccl", ("ddpg.updates_per_epoch=256", "ddpg.hidden=[256, 256]",
+                          "task.goal_error_features=true", "replay.epsilon_relabel=tightest")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
