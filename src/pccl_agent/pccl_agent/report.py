@@ -134,6 +134,9 @@ def cell_summary(runs: list[Run]) -> dict[str, Any]:
         "commits": sorted({r.provenance["commit"] for r in done}),
         "dirty_source": any(r.provenance.get("dirty", True) for r in done),
         "unfinished": [r.path.name for r in runs if not r.complete],
+        "config": done[0].config if done else None,
+        "runs": [{"folder": r.path.name, "seed": r.seed, "epochs": r.epochs_run,
+                  "commit": r.provenance["commit"]} for r in done],
     }
     for which in ("kinematic", "standin"):
         out[f"ladder_{which}"] = {
@@ -282,7 +285,21 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     unfinished = [n for c in cells.values() for n in c["unfinished"]]
     if unfinished:
         lines += [f"Unfinished runs (not in the tables): {', '.join(unfinished)}", ""]
+    lines += runs_table(cells)
     return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened, "cells": cells}
+
+
+def runs_table(cells: dict[str, dict]) -> list[str]:
+    """Every run behind a table: folder, seed, epochs and the commit that trained it (the
+    resolved config of each is its config.yaml, and the first of each group is in
+    summary.json)."""
+    lines = ["<details><summary>Runs behind these numbers</summary>", "",
+             "| group | run folder | seed | epochs | commit |", "|---|---|---|---|---|"]
+    for name, c in cells.items():
+        for r in c["runs"]:
+            lines.append(f"| {name} | {r['folder']} | {r['seed']} | {r['epochs']} | "
+                         f"{r['commit'][:10]} |")
+    return [*lines, "", "</details>", ""]
 
 
 def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:
@@ -329,6 +346,7 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
               "each run's own, measured while other runs and test sessions shared the two "
               "cores, so it moves by up to ~2x with the load; compare learning by the ladder "
               "and env steps, and costs by `docs/benchmarks.md`.", ""]
+    lines += runs_table(cells)
     return lines, {"kind": "ablations", "epochs": epochs, "cells": cells}
 
 
