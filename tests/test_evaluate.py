@@ -219,3 +219,35 @@ def test_help_explains_the_options(capsys: pytest.CaptureFixture[str]) -> None:
     for flag in ("--checkpoint", "--episodes", "--epsilon", "--ladder", "--arm-mode",
                  "--position-noise-std", "--seed", "--json", "e_m"):
         assert flag in text
+
+
+def test_with_sensor_noise_success_is_judged_on_the_true_pose() -> None:
+    """The policy stops when it believes it is there; the verdict uses where it is."""
+    from types import SimpleNamespace
+
+    from pccl_agent.evaluate import evaluate_policy
+    from pccl_agent.task import ReachTask, TaskConfig
+    from pccl_msgs_py.contract import PAPER_INITIAL_POSE
+    from pccl_sim_bridge.goal_sampler import Goal
+    from pccl_sim_bridge.inproc_arm import InProcessArm
+    from pccl_sim_bridge.kinematics import UR5eKinematics
+    from pccl_sim_bridge.simulator import SimConfig
+
+    class StandStill:  # never moves: the true error stays exactly 3 cm
+        def act(self, obs, explore=False, rng=None):
+            return np.zeros(6, dtype=np.float32)
+
+    task = ReachTask(TaskConfig(wrist_coupling=False, max_steps=30))
+    start = UR5eKinematics().fk(np.asarray(PAPER_INITIAL_POSE))
+    goal = Goal(np.asarray(PAPER_INITIAL_POSE), start.position + np.array([0.03, 0.0, 0.0]),
+                start.quat_xyzw)
+    policy = SimpleNamespace(task=task, agent=StandStill())
+    noisy = InProcessArm(SimConfig(mode="kinematic", position_noise_std=0.05, seed=1))
+    (rung,) = evaluate_policy(policy, [goal] * 20, noisy, [0.05])
+    assert rung.success_rate == 1.0  # 3 cm <= 5 cm: true successes stay successes
+    (rung,) = evaluate_policy(policy, [goal] * 20, noisy, [0.02])
+    assert rung.success_rate == 0.0  # never truly within 2 cm, however the readings jump
+    assert rung.mean_pos_err == pytest.approx(0.03, abs=1e-9)
+    np.testing.assert_allclose(noisy.true_tool_pose7()[:3], start.position, atol=1e-12)
+    reported = noisy.step(np.zeros(6))
+    assert np.linalg.norm(reported.ee_position - start.position) > 1e-3  # readings are noisy

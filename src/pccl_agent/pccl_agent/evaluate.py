@@ -4,7 +4,9 @@ Runs the trained actor without exploration on the in-process simulator, N goals 
 precision (the same N goals for every precision), and reports for each epsilon the success
 rate, the mean and median final position error (m) and orientation error (rad), and the
 mean number of steps of the successful episodes. Epsilon is both the UVFA input and the
-success threshold, as in training; an episode ends at its first success.
+success threshold, as in training; an episode ends at its first success. With sensor noise
+(--position-noise-std) the policy acts on noisy readings, but success and errors are judged
+on the tool's true pose.
 
 Goals come from the run's goal sampler config with the seed stream the trainer evaluates
 on (seed + 1000003): with --seed equal to the run's seed, --episodes equal to its
@@ -102,12 +104,26 @@ def build_parser() -> argparse.ArgumentParser:
 def evaluate_policy(policy: Any, goals: list, arm: Any, epsilons: list[float]
                     ) -> list[RungResult]:
     """Greedy episodes of ``policy`` (a TrainedPolicy) on ``goals`` at each epsilon."""
+    import numpy as np
+
     from pccl_agent.rollout import run_episode
 
+    true_pose = getattr(arm, "true_tool_pose7", None)
     rungs = []
     for eps in epsilons:
-        results = [run_episode(policy.task, policy.agent, arm, goal, eps, explore=False,
-                               rng=None, collect=False) for goal in goals]
+        results = []
+        for goal in goals:
+            r = run_episode(policy.task, policy.agent, arm, goal, eps, explore=False,
+                            rng=None, collect=False)
+            if true_pose is not None:
+                # With sensor noise the policy stops when it *believes* it is there (or runs
+                # out of steps); success and errors are judged on where the tool really is.
+                desired7 = np.concatenate([goal.position, goal.quat_xyzw])
+                d_pos, d_orient = (float(d) for d in policy.task.distances(true_pose(),
+                                                                            desired7))
+                r.final_pos_err, r.final_orient_err = d_pos, d_orient
+                r.success = d_pos <= eps and d_orient <= eps
+            results.append(r)
         pos = [r.final_pos_err for r in results]
         orient = [r.final_orient_err for r in results]
         steps = [r.steps for r in results if r.success]

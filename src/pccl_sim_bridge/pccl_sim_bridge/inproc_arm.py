@@ -39,6 +39,12 @@ class InProcessArm:
         self.last_report = self.sim.step(increment)
         return arm_state(self.last_report, self.kinematics, next(self._stamps))
 
+    def true_tool_pose7(self) -> np.ndarray:
+        """Where the tool really is (7,), position + quat xyzw, from the simulator's joint
+        angles without sensor noise: what an evaluation judges success on."""
+        pose = self.kinematics.fk(self.sim.joint_positions)
+        return np.concatenate([pose.position, pose.quat_xyzw])
+
     def wait_until_ready(self, timeout_s: float) -> None:
         """An in-process simulator never goes silent."""
 
