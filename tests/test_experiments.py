@@ -203,3 +203,9 @@ def test_render_refuses_bad_arguments(capsys: pytest.CaptureFixture, tmp_path: P
 def test_report_cli_without_runs_says_so(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     assert report.main(["--root", str(tmp_path / "missing"), "--out", str(tmp_path)]) == 2
     assert "run the experiments first" in capsys.readouterr().err
+
+
+def test_list_prints_every_ablation_row(capsys: pytest.CaptureFixture) -> None:
+    assert experiments.main(["--list"]) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in experiments.ABLATIONS)

@@ -104,7 +104,7 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
                                                    "replay.epsilon_relabel=tightest")),
 }
-"""Issue 7's rows: name -> (reward, curriculum, --set items); same seeds and goals for all."""
+"""Ablation rows: name -> (reward, curriculum, --set items); same seeds and goals for all."""
 
 
 def paper_grid(seeds: int, epochs: int, eval_every: int) -> Grid:
@@ -269,7 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
                "  experiments --grid ablations --epochs 600 --seeds 1\n"
                "Run it again to continue: finished runs are skipped, unfinished ones resumed.")
     p.add_argument("--grid", choices=("paper", "ablations"), default="paper",
-                   help="the paper's reward x method grid, or issue 7's ablation rows")
+                   help="the paper's reward x method grid, or the ablation rows (options "
+                        "beyond the paper, one changed config per row; see --list)")
+    p.add_argument("--list", action="store_true", help="list the ablation rows and exit")
     p.add_argument("--quick", action="store_true",
                    help="a first look in about 10 minutes: 1 seed, 150 epochs")
     p.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (paper: 10)")
@@ -290,6 +292,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.list:
+        for name, (reward, curriculum, sets) in ABLATIONS.items():
+            print(f"{name:44s} {reward:6s} {curriculum:8s} {' '.join(sets) or '(paper)'}")
+        return 0
+
     def pick(value: int | None, default: int) -> int:
         return default if value is None else value
 
