@@ -53,12 +53,15 @@ def test_run_spec_arguments_resolve_to_the_intended_config(
     assert config.train.run_dir == str(tmp_path / "run")
 
 
-def test_unknown_ablation_and_bad_counts_are_refused(capsys: pytest.CaptureFixture) -> None:
+def test_unknown_ablation_and_bad_counts_are_refused(capsys: pytest.CaptureFixture,
+                                                     tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="unknown ablation"):
         experiments.ablation_grid(1, 10, 10, ["no-such-row"])
-    assert experiments.main(["--seeds", "0", "--report", ""]) == 2
+    safe = ["--root", str(tmp_path), "--report", ""]  # a regression must not run a grid
+    assert experiments.main(["--seeds", "0", *safe]) == 2
     assert "--seeds must be >= 1" in capsys.readouterr().err
-    assert experiments.main(["--grid", "ablations", "--only", "nope", "--report", ""]) == 2
+    assert experiments.main(["--grid", "ablations", "--only", "nope", *safe]) == 2
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_every_ablation_row_is_a_valid_config(tmp_path: Path) -> None:
@@ -205,7 +208,9 @@ def test_report_cli_without_runs_says_so(capsys: pytest.CaptureFixture, tmp_path
     assert "run the experiments first" in capsys.readouterr().err
 
 
-def test_list_prints_every_ablation_row(capsys: pytest.CaptureFixture) -> None:
-    assert experiments.main(["--list"]) == 0
+def test_list_prints_every_ablation_row(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
+    # --root/--report point at tmp_path so that a broken --list cannot start a real grid
+    assert experiments.main(["--list", "--root", str(tmp_path), "--report", ""]) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in experiments.ABLATIONS)
+    assert list(tmp_path.iterdir()) == []  # nothing ran
