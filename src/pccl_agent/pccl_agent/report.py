@@ -336,7 +336,10 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
         if not c["seeds"]:
             lines.append(f"| {g} | | unfinished | 0 |" + " |" * (len(LADDER) + 3))
             continue
-        sets = groups[g][0].provenance["spec"]["sets"]
+        spec = groups[g][0].provenance["spec"]
+        sets = list(spec["sets"])
+        if spec["curriculum"] != "pccl":
+            sets.insert(0, f"--curriculum {spec['curriculum']}")
         rungs = " | ".join(fmt_ms(c["ladder_kinematic"][f"{e:g}"], 2) for e in LADDER)
         lines.append(f"| {g} | {groups[g][0].reward} | {', '.join(sets) or '(paper recipe)'} "
                      f"| {len(c['seeds'])} | {rungs} | "
