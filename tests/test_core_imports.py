@@ -54,6 +54,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.trainer",
     "pccl_agent.her",
     "pccl_agent.td3",
+    "pccl_agent.sac",
     "pccl_agent.rollout",
     "pccl_agent.policy",
     "pccl_agent.goal_validation",

@@ -33,7 +33,7 @@ def test_make_agent_picks_the_algorithm() -> None:
     assert isinstance(agent, TD3) and isinstance(agent, DDPG)
     assert not torch.equal(flat(agent.critic), flat(agent.critic2))  # two distinct critics
     with pytest.raises(ValueError, match="algorithm"):
-        DDPGConfig(algorithm="sac").validate()
+        DDPGConfig(algorithm="ppo").validate()
     with pytest.raises(ValueError, match="policy_delay"):
         DDPGConfig(policy_delay=0).validate()
 

@@ -43,7 +43,7 @@ logger = logging.getLogger(__name__)
 
 BATCH_KEYS = ("obs", "action", "reward", "next_obs", "done")
 STAT_KEYS = ("critic_loss", "actor_loss", "q_mean")
-ALGORITHMS = ("ddpg", "td3")
+ALGORITHMS = ("ddpg", "td3", "sac")
 
 
 @dataclass
@@ -79,14 +79,18 @@ class DDPGConfig:
     """torch.set_num_threads at construction (0: leave torch's setting alone). Use 1 when
     several runs share the cores."""
     algorithm: str = "ddpg"
-    """'ddpg' (the paper) or 'td3' (Fujimoto et al. 2018: DDPG plus clipped double Q,
-    target policy smoothing and delayed actor updates; ``pccl_agent.td3``)."""
+    """'ddpg' (the paper), 'td3' (Fujimoto et al. 2018: DDPG plus clipped double Q, target
+    policy smoothing and delayed actor updates; ``pccl_agent.td3``) or 'sac' (soft
+    actor-critic with a learned temperature; ``pccl_agent.sac``; explores by sampling its
+    own policy, so action_noise and random_action_prob are unused)."""
     target_noise: float = 0.2
     """TD3: std of the Gaussian noise on the target policy's action."""
     target_noise_clip: float = 0.5
     """TD3: the target noise is clipped to +- this."""
     policy_delay: int = 2
     """TD3: critic updates per actor (and target) update."""
+    sac_init_alpha: float = 0.1
+    """SAC: initial temperature (learned from there towards entropy -act_dim)."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -113,6 +117,7 @@ class DDPGConfig:
             ("target_noise", self.target_noise >= 0.0, "must be >= 0"),
             ("target_noise_clip", self.target_noise_clip >= 0.0, "must be >= 0"),
             ("policy_delay", self.policy_delay >= 1, "must be >= 1"),
+            ("sac_init_alpha", self.sac_init_alpha > 0.0, "must be > 0"),
         ]
         for name, ok, why in checks:
             value = getattr(self, name)
@@ -394,10 +399,14 @@ class DDPG:
 
 def make_agent(obs_dim: int, act_dim: int, config: DDPGConfig | None = None,
                seed: int = 0) -> DDPG:
-    """The agent ``config.algorithm`` names: DDPG, or TD3 (a DDPG subclass)."""
+    """The agent ``config.algorithm`` names: DDPG, or TD3 or SAC (DDPG subclasses)."""
     config = config or DDPGConfig()
     if config.algorithm == "td3":
         from pccl_agent.td3 import TD3
 
         return TD3(obs_dim, act_dim, config, seed)
+    if config.algorithm == "sac":
+        from pccl_agent.sac import SAC
+
+        return SAC(obs_dim, act_dim, config, seed)
     return DDPG(obs_dim, act_dim, config, seed)

@@ -89,6 +89,7 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "goal-error+eps-tightest": ("dense", "pccl", ("task.goal_error_features=true",
                                                   "replay.epsilon_relabel=tightest")),
     "td3": ("dense", "pccl", ("ddpg.algorithm=td3",)),
+    "sac": ("dense", "pccl", ("ddpg.algorithm=sac",)),
     "adaptive-curriculum": ("dense", "adaptive", ()),
     "eps-tightest": ("dense", "pccl", ("replay.epsilon_relabel=tightest",)),
     "normalize": ("dense", "pccl", ("ddpg.normalize_inputs=true",)),
