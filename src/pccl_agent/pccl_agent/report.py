@@ -376,10 +376,21 @@ DIFFERENCES = """## Where we differ from the paper, and the choices it leaves op
 """
 
 
+def _grid_order(path: Path) -> tuple[int, int, str]:
+    """Paper grids first, the longest first (the full one before shortened ones), then the
+    ablations."""
+    name = path.name
+    if not name.startswith("paper"):
+        return (1, 0, name)
+    epochs = 3000 if name == "paper" else int("".join(c for c in name if c.isdigit()) or 0)
+    return (0, -epochs, name)
+
+
 def write_report(root: Path, out: Path) -> Path:
     """Write ``out/README.md``, the figures and ``out/summary.json``; return the README."""
     out.mkdir(parents=True, exist_ok=True)
-    grids = sorted(p for p in root.iterdir() if p.is_dir()) if root.exists() else []
+    grids = sorted((p for p in root.iterdir() if p.is_dir()), key=_grid_order) \
+        if root.exists() else []
     machine = machine_facts()
     lines = ["# Results: reproducing PCCL (Fig. 3, Tables II and III) and going beyond", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
