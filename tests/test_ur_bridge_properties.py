@@ -23,8 +23,8 @@ Case counts: each property runs ``max_examples`` generated cases (the numbers in
 below; the totals are in ``CASES_PER_TEST``) and asserts that it ran them and that every branch
 (accepted, each kind of refusal, clamping) was actually exercised. ``pytest -s`` prints them.
 
-Two bugs found here are pinned by strict xfail tests at the end (``test_known_bug_*``): they
-turn into failures once the bridge is fixed, so the marker gets removed with the fix.
+Three bugs these properties found are fixed; the tests at the end keep them fixed (an arm
+outside the limits, a step after the arm was moved without a command, implausible readings).
 """
 
 from __future__ import annotations
