@@ -175,7 +175,8 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
                                                ("eval_success", "evaluation success at e_m"))):
             ax = axes[row][col]
             for method in ("ddpg", "pccl"):
-                runs = [r for r in by_cell.get((reward, method), []) if r.metrics]
+                # finished runs only, as in the tables: a running one would cut the curves
+                runs = [r for r in by_cell.get((reward, method), []) if r.complete]
                 if not runs:
                     continue
                 epochs, values = learning_curves(runs, column)
