@@ -196,8 +196,8 @@ class DDPG:
             ]
         self._policy_stale = False
 
-    def _policy_numpy(self, x: np.ndarray) -> np.ndarray:
-        """The actor as numpy matmuls: x (..., obs_dim) float32 -> (..., act_dim)."""
+    def _policy_linear(self, x: np.ndarray) -> np.ndarray:
+        """The actor's network before its output squashing, as numpy matmuls."""
         if self._policy_stale:
             self.sync_policy()
         *hidden, (w_out, b_out) = self._np_layers
@@ -207,6 +207,11 @@ class DDPG:
             np.maximum(x, 0.0, out=x)
         x = x @ w_out
         x += b_out
+        return x
+
+    def _policy_numpy(self, x: np.ndarray) -> np.ndarray:
+        """The actor as numpy matmuls: x (..., obs_dim) float32 -> (..., act_dim)."""
+        x = self._policy_linear(x)
         return np.tanh(x, out=x)
 
     def act(

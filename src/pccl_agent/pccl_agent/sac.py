@@ -27,6 +27,7 @@ from torch import nn
 
 from pccl_agent.ddpg import DDPG, DDPGConfig
 from pccl_agent.networks import Critic, mlp
+from pccl_agent.td3 import twin_critic_loss
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 
@@ -91,18 +92,8 @@ class SAC(DDPG):
         self.sync_policy()
 
     # -- acting: numpy, greedy = tanh(mean), exploring = a sample of the policy ------------
-    def _policy_out(self, x: np.ndarray) -> np.ndarray:
-        if self._policy_stale:
-            self.sync_policy()
-        *hidden, (w_out, b_out) = self._np_layers
-        for w, b in hidden:
-            x = x @ w
-            x += b
-            np.maximum(x, 0.0, out=x)
-        return x @ w_out + b_out  # (..., 2 act_dim)
-
     def _policy_numpy(self, x: np.ndarray) -> np.ndarray:
-        return np.tanh(self._policy_out(x)[..., :self.act_dim])
+        return np.tanh(self._policy_linear(x)[..., :self.act_dim])  # (..., 2 act_dim) in
 
     def act(self, obs: np.ndarray, explore: bool = False,
             rng: np.random.Generator | None = None) -> np.ndarray:
@@ -112,7 +103,7 @@ class SAC(DDPG):
             raise ValueError(f"act: obs must have last dim {self.obs_dim}, got {x.shape}")
         if self.normalizer is not None:
             x = self.normalizer.normalize(x)
-        out = self._policy_out(x)
+        out = self._policy_linear(x)  # (..., 2 act_dim): mean, log std
         mean = out[..., :self.act_dim]
         if not explore:
             return np.tanh(mean).astype(np.float32)
@@ -135,10 +126,7 @@ class SAC(DDPG):
             next_q = torch.minimum(self.critic_target(next_obs, next_action),
                                    self.critic2_target(next_obs, next_action))
             y = reward + self.config.gamma * (1.0 - done) * (next_q - self.alpha * next_log_prob)
-        q1 = self.critic(obs, action)
-        q2 = self.critic2(obs, action)
-        loss = nn.functional.mse_loss(q1, y) + nn.functional.mse_loss(q2, y)
-        return loss, q1.detach().mean()
+        return twin_critic_loss(self.critic, self.critic2, obs, action, y)
 
     def _update(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor,
                 next_obs: torch.Tensor, done: torch.Tensor) -> torch.Tensor:

@@ -24,6 +24,15 @@ from pccl_agent.ddpg import DDPG, DDPGConfig
 from pccl_agent.networks import Critic
 
 
+def twin_critic_loss(critic: nn.Module, critic2: nn.Module, obs: torch.Tensor,
+                     action: torch.Tensor, y: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Both critics regress on the one target ``y``; also Q1's mean (TD3 and SAC)."""
+    q1 = critic(obs, action)
+    loss = nn.functional.mse_loss(q1, y) + nn.functional.mse_loss(critic2(obs, action), y)
+    return loss, q1.detach().mean()
+
+
 class TD3(DDPG):
     """DDPG with a second critic, smoothed targets and delayed actor updates."""
 
@@ -57,10 +66,7 @@ class TD3(DDPG):
             next_q = torch.minimum(self.critic_target(next_obs, next_action),
                                    self.critic2_target(next_obs, next_action))
             y = reward + cfg.gamma * (1.0 - done) * next_q
-        q1 = self.critic(obs, action)
-        q2 = self.critic2(obs, action)
-        loss = nn.functional.mse_loss(q1, y) + nn.functional.mse_loss(q2, y)
-        return loss, q1.detach().mean()
+        return twin_critic_loss(self.critic, self.critic2, obs, action, y)
 
     def _update(self, obs: torch.Tensor, action: torch.Tensor, reward: torch.Tensor,
                 next_obs: torch.Tensor, done: torch.Tensor) -> torch.Tensor:
