@@ -130,6 +130,11 @@ class ExperimentConfig:
         if self.goals.wrist_coupling != self.task.wrist_coupling:
             raise ConfigError("goals.wrist_coupling and task.wrist_coupling must agree: a "
                               "coupled policy cannot reach uncoupled goals")
+        if self.task.step_scaling == "goal_distance" and self.replay.her_strategy != "none":
+            raise ConfigError("task.step_scaling 'goal_distance' cannot be combined with "
+                              f"replay.her_strategy '{self.replay.her_strategy}': the step an "
+                              "action means depends on the goal, so a relabelled goal would "
+                              "change the stored action's meaning")
         return self
 
     @property

@@ -233,8 +233,9 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
              ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         if self._state is None:
             raise gymnasium.error.ResetNeeded("call reset() before step()")
-        increment = self.task.action_to_increment(np.asarray(action, dtype=np.float64),
-                                                  self._state.joint_positions)
+        increment = self.task.action_to_increment(
+            np.asarray(action, dtype=np.float64), self._state.joint_positions,
+            self.task.pose7(self._state), self.task.decode_pose(self._goal_vec))
         self._state = self.arm.step(increment)
         self._steps += 1
         obs = self._observation()

@@ -70,7 +70,8 @@ class TrainedPolicy:
     def increment(self, state: ArmState, desired7: np.ndarray, epsilon: float) -> np.ndarray:
         """Joint increment (6,) rad the policy commands from ``state`` towards ``desired7``."""
         return self.task.action_to_increment(self.act_on(state, desired7, epsilon),
-                                             state.joint_positions)
+                                             state.joint_positions, self.task.pose7(state),
+                                             desired7)
 
 
 def load_run_config(config_path: Path) -> ExperimentConfig:

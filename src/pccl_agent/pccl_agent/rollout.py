@@ -59,7 +59,8 @@ def reach_steps(task: ReachTask, act: Callable[[np.ndarray], np.ndarray], arm: A
     for _ in range(max_steps):
         obs = task.observation(state_vec, goal_vec, epsilon)
         action = act(obs)
-        next_state = arm.step(task.action_to_increment(action, state.joint_positions))
+        next_state = arm.step(task.action_to_increment(action, state.joint_positions,
+                                                        task.pose7(state), desired7))
         next_vec = task.state_vector(next_state)
         achieved7 = task.pose7(next_state)
         reward, success_arr = task.compute_reward(achieved7, desired7, epsilon)

@@ -26,6 +26,8 @@ from pccl_sim_bridge.goal_sampler import paper_wrist_1
 REWARDS = ("dense", "sparse")
 ORIENTATION_DISTANCES = ("geodesic", "euler")
 ENCODINGS = ("rpy", "quat")
+STEP_SCALINGS = ("fixed", "goal_distance")
+GOAL_ERROR_UNITS = ("epsilon", "direction")
 _LIMITS = POSITION_LIMITS.tolist()
 
 
@@ -59,6 +61,22 @@ class TaskConfig:
     raw poses in metres (a 1 cm error is a 0.01 input change) hide from the networks."""
     goal_error_clip: float = 20.0
     """Clip of the goal-error features (only with goal_error_features)."""
+    goal_error_units: str = "epsilon"
+    """Units of the goal-error features: 'epsilon' (6 values, the error / epsilon, clipped)
+    or 'direction' (7 values: the unit 6-D error direction and ln(|error| / epsilon),
+    clipped): scale-free, so the same inputs mean the same thing at 20 cm and at 2 mm,
+    which is what goal_distance step scaling needs to be learnable at every precision."""
+    step_scaling: str = "fixed"
+    """'fixed' (the paper): an action of 1 is action_scale rad at any distance.
+    'goal_distance': a fine-motion phase near the goal: the step of an action of 1 is
+    step_gain * (d_pos + d_orient) rad, within [min_step, action_scale], so a policy that
+    points the right way shrinks the error geometrically and exploration noise near the
+    goal is as small as the error. Needs the goal, so it cannot be combined with HER goal
+    relabelling (a stored action would mean a different step under another goal)."""
+    step_gain: float = 1.5
+    """Rad of step per metre-plus-radian of goal error (only with goal_distance)."""
+    min_step: float = 1e-3
+    """Smallest step (rad) of an action of 1 (only with goal_distance)."""
     action_power: float = 1.0
     """Increment = action_scale * sign(a) * |a| ** action_power. 1 is the paper's linear
     map; 3 keeps full pi/6 steps at |a| = 1 but makes small actions (and the exploration
@@ -85,6 +103,16 @@ class TaskConfig:
             raise ValueError(f"goal_error_clip must be > 0, got {self.goal_error_clip}")
         if not (math.isfinite(self.action_power) and 1.0 <= self.action_power <= 5.0):
             raise ValueError(f"action_power must be in [1, 5], got {self.action_power}")
+        if self.goal_error_units not in GOAL_ERROR_UNITS:
+            raise ValueError(f"goal_error_units must be one of {GOAL_ERROR_UNITS}, "
+                             f"got '{self.goal_error_units}'")
+        if self.step_scaling not in STEP_SCALINGS:
+            raise ValueError(f"step_scaling must be one of {STEP_SCALINGS}, "
+                             f"got '{self.step_scaling}'")
+        if not (math.isfinite(self.step_gain) and self.step_gain > 0):
+            raise ValueError(f"step_gain must be > 0, got {self.step_gain}")
+        if not (0 < self.min_step <= self.action_scale):
+            raise ValueError(f"min_step must be in (0, action_scale], got {self.min_step}")
 
 
 class ReachTask:
@@ -98,7 +126,7 @@ class ReachTask:
         self.state_dim = self.goal_dim + NUM_JOINTS
         self.obs_dim = self.state_dim + self.goal_dim + 1  # UVFA: + epsilon
         if self.config.goal_error_features:
-            self.obs_dim += 6
+            self.obs_dim += 6 if self.config.goal_error_units == "epsilon" else 7
         self.act_dim = NUM_JOINTS
 
     # -- encodings ---------------------------------------------------------------------
@@ -135,9 +163,20 @@ class ReachTask:
             (*np.shape(state_vec)[:-1], 1))
         parts = [state_vec, goal_vec, eps]
         if self.config.goal_error_features:
-            clip = self.config.goal_error_clip
-            parts.append(np.clip(self.goal_error(state_vec, goal_vec) / eps, -clip, clip))
+            parts.append(self.goal_error_features(state_vec, goal_vec, eps))
         return np.concatenate(parts, axis=-1)
+
+    def goal_error_features(self, state_vec: np.ndarray, goal_vec: np.ndarray,
+                            eps: np.ndarray) -> np.ndarray:
+        """The goal error in the configured units (see TaskConfig.goal_error_units)."""
+        clip = self.config.goal_error_clip
+        error = self.goal_error(state_vec, goal_vec)
+        if self.config.goal_error_units == "epsilon":
+            return np.clip(error / eps, -clip, clip)
+        norm = np.linalg.norm(error, axis=-1, keepdims=True)
+        direction = error / np.maximum(norm, 1e-12)
+        log_ratio = np.log(np.maximum(norm, 1e-12) / eps)
+        return np.concatenate([direction, np.clip(log_ratio, -clip, clip)], axis=-1)
 
     def goal_error(self, state_vec: np.ndarray, goal_vec: np.ndarray) -> np.ndarray:
         """(..., 6): goal minus tool position (m) and the rotation vector (rad) taking the
@@ -199,15 +238,31 @@ class ReachTask:
         return np.where(success, 1.0, penalty), success
 
     # -- actions -----------------------------------------------------------------------
-    def action_to_increment(self, action: np.ndarray, joints: np.ndarray) -> np.ndarray:
-        """Joint increment (6,) rad for a policy action (6,) in [-1, 1] at joints (6,).
+    def step_scale(self, achieved7: np.ndarray | None, desired7: np.ndarray | None) -> float:
+        """Rad of joint change of an action of 1 with the tool at ``achieved7`` and the goal
+        at ``desired7`` (both needed only with goal_distance step scaling)."""
+        cfg = self.config
+        if cfg.step_scaling == "fixed":
+            return cfg.action_scale
+        if achieved7 is None or desired7 is None:
+            raise ValueError("goal_distance step scaling needs the tool pose and the goal")
+        d_pos, d_orient = self.distances(achieved7, desired7)
+        return float(min(max(cfg.step_gain * (d_pos + d_orient), cfg.min_step),
+                         cfg.action_scale))
+
+    def action_to_increment(self, action: np.ndarray, joints: np.ndarray,
+                            achieved7: np.ndarray | None = None,
+                            desired7: np.ndarray | None = None) -> np.ndarray:
+        """Joint increment (6,) rad for a policy action (6,) in [-1, 1] at joints (6,),
+        with the tool at ``achieved7`` and the goal at ``desired7`` (poses (7,); read only
+        by goal_distance step scaling).
 
         With the wrist coupling, wrist_1's increment is whatever brings it to the coupled
         angle of the new shoulder_lift and elbow targets (the action's 4th value is
         ignored), cut to one step's maximum: when |a_2 + a_3| > 1 the wrist catches up on
         the next step.
         """
-        scale = self.config.action_scale
+        scale = self.step_scale(achieved7, desired7)
         increment = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
         if self.config.action_power != 1.0:
             increment = np.sign(increment) * np.abs(increment) ** self.config.action_power
