@@ -239,3 +239,62 @@ def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      aw * by - ax * bz + ay * bw + az * bx,
                      aw * bz + ax * by - ay * bx + az * bw,
                      aw * bw - ax * bx - ay * by - az * bz])
+
+
+# -- goal-distance step scaling and scale-free goal-error features --------------------------
+def test_direction_features_are_the_unit_error_and_its_log_ratio_to_epsilon() -> None:
+    task = ReachTask(TaskConfig(goal_error_features=True, goal_error_units="direction"))
+    plain = ReachTask()
+    assert task.obs_dim == plain.obs_dim + 7
+    tool = pose7([0.4, 0.1, 0.3])
+    state_vec = np.concatenate([task.encode_pose(tool), np.zeros(6)])
+    direction = np.array([0.6, 0.0, 0.8])
+    for distance in (0.5, 0.02, 0.002):  # the same direction at three scales
+        goal_vec = task.encode_pose(pose7(tool[:3] + distance * direction))
+        features = task.observation(state_vec, goal_vec, 0.02)[plain.obs_dim:]
+        np.testing.assert_allclose(features[:6], [0.6, 0.0, 0.8, 0.0, 0.0, 0.0], atol=1e-12)
+        assert features[6] == pytest.approx(math.log(distance / 0.02))
+    # at the goal itself: a zero direction and the clip, never a NaN
+    at_goal = task.observation(state_vec, task.encode_pose(tool), 0.02)[plain.obs_dim:]
+    assert np.all(np.isfinite(at_goal)) and at_goal[6] == -20.0
+
+
+def test_goal_distance_steps_shrink_with_the_error_and_stay_within_bounds() -> None:
+    cfg = TaskConfig(step_scaling="goal_distance", step_gain=1.5, min_step=1e-3)
+    task = ReachTask(cfg)
+    goal = pose7([0.4, 0.1, 0.3])
+    for offset, expected in ((0.1, 0.15), (0.01, 0.015), (1e-5, 1e-3), (2.0, MAX_STEP_RAD)):
+        tool = pose7([0.4 + offset, 0.1, 0.3])
+        assert task.step_scale(tool, goal) == pytest.approx(expected)
+    tool = pose7([0.41, 0.1, 0.3], quat_about_z(0.02))  # d_pos 0.01 + d_orient 0.02
+    assert task.step_scale(tool, goal) == pytest.approx(1.5 * 0.03)
+    action = np.array([1.0, -1.0, 0.5, 0.0, -0.25, 1.0])
+    increment = task.action_to_increment(action, np.zeros(6), tool, goal)
+    np.testing.assert_allclose(np.delete(increment, 3), 0.045 * np.delete(action, 3))
+    # the fixed (paper) scaling ignores the poses; goal_distance refuses to guess them
+    fixed = ReachTask().action_to_increment(action, np.zeros(6), tool, goal)
+    np.testing.assert_allclose(fixed[[0, 1, 2, 4, 5]], MAX_STEP_RAD * action[[0, 1, 2, 4, 5]])
+    with pytest.raises(ValueError, match="needs the tool pose and the goal"):
+        task.action_to_increment(action, np.zeros(6))
+
+
+@given(action=st.lists(st.floats(-5, 5), min_size=6, max_size=6),
+       offset=st.floats(0, 3), angle=st.floats(0, math.pi))
+@settings(max_examples=200, deadline=None)
+def test_goal_distance_increments_never_exceed_the_scaled_step(action, offset, angle) -> None:
+    task = ReachTask(TaskConfig(step_scaling="goal_distance"))
+    goal = pose7([0.3, 0.2, 0.4])
+    tool = pose7([0.3 + offset, 0.2, 0.4], quat_about_z(angle))
+    scale = task.step_scale(tool, goal)
+    assert 1e-3 <= scale <= MAX_STEP_RAD
+    increment = task.action_to_increment(np.array(action), np.array(PAPER_INITIAL_POSE),
+                                         tool, goal)
+    assert np.all(np.abs(increment) <= scale + 1e-12)
+
+
+@pytest.mark.parametrize("field, value", [("step_scaling", "adaptive"), ("step_gain", 0.0),
+                                          ("step_gain", float("nan")), ("min_step", 0.0),
+                                          ("min_step", 1.0), ("goal_error_units", "metres")])
+def test_invalid_step_scaling_fields_are_named(field: str, value) -> None:
+    with pytest.raises(ValueError, match=field):
+        TaskConfig(**{field: value}).validate()

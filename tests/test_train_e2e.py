@@ -117,6 +117,8 @@ def test_malformed_yaml_is_refused_before_anything_starts(tmp_path: Path, capsys
     (["--set", "ddpg.gamma=1.5"], "gamma"),
     (["--set", "task.nonsense=1"], "task.nonsense"),
     (["--em", "0.5", "--e0", "0.1"], "em"),
+    (["--set", "task.step_scaling=goal_distance", "--set", "replay.her_strategy=future"],
+     "her_strategy"),
 ])
 def test_out_of_range_hyperparameters_name_the_field(tmp_path: Path, args: list[str],
                                                      named: str, capsys) -> None:
@@ -153,3 +155,36 @@ def test_resume_continues_without_duplicated_or_missing_epochs(tmp_path: Path) -
     assert again.returncode == 0, again.stderr[-2000:]
     assert [int(r["epoch"]) for r in read_metrics(run_dir)] == [0, 1, 2, 3, 4]
     assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] == 5
+
+
+def test_goal_distance_step_scaling_trains_and_its_replay_holds_the_scaled_steps(
+        tmp_path: Path) -> None:
+    """Each stored transition's joint change is step_scale(tool, goal) * action: the
+    scaling happens on the agent's side, so the arm (sim or driver) just sees increments."""
+    from pccl_agent.task import ReachTask, TaskConfig
+    from pccl_msgs_py.contract import POSITION_LIMITS
+
+    run_dir = tmp_path / "scaled"
+    proc = run_train("--epochs", "2", "--eval-every", "2", "--eval-goals", "2",
+                     "--buffer-size", "5000", "--no-progress", "--transport", "inproc",
+                     "--set", "train.persist_replay=true", "--run-dir", str(run_dir),
+                     "--set", "task.step_scaling=goal_distance",
+                     "--set", "task.goal_error_features=true",
+                     "--set", "task.goal_error_units=direction",
+                     "--set", "task.step_gain=0.2")  # scaled below pi/6 under ~2.6 m + rad
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    data = {k: np.asarray(v) for k, v in load_checkpoint(run_dir / "replay.pt")["data"].items()}
+    size = int(load_checkpoint(run_dir / "replay.pt")["size"])
+    task = ReachTask(TaskConfig(step_scaling="goal_distance", step_gain=0.2))
+    state, next_state = data["state"][:size], data["next_state"][:size]
+    tool7 = task.decode_pose(state[:, :task.goal_dim])
+    scales = np.array([task.step_scale(t, d) for t, d in zip(tool7, data["desired"][:size],
+                                                              strict=True)])
+    change = next_state[:, task.goal_dim:] - state[:, task.goal_dim:]
+    free = [0, 1, 2, 4, 5]  # wrist_1 follows the coupling
+    expected = scales[:, None] * np.clip(data["action"][:size], -1, 1)[:, free]
+    target = state[:, task.goal_dim:][:, free] + expected  # where unclipped steps lead
+    limits = POSITION_LIMITS[free]
+    inside = np.all((target > limits[:, 0]) & (target < limits[:, 1]), axis=1)
+    assert inside.mean() > 0.2 and scales.min() < 0.5  # near-goal steps were scaled down
+    np.testing.assert_allclose(change[inside][:, free], expected[inside], atol=2e-6)  # float32
