@@ -101,12 +101,22 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "dense", "pccl", ("ddpg.updates_per_epoch=256", "ddpg.hidden=[256, 256]",
                           "task.goal_error_features=true", "replay.epsilon_relabel=tightest")),
     "step-scaling": ("dense", "pccl", ("task.step_scaling=goal_distance",)),
+    "direction": ("dense", "pccl", ("task.goal_error_features=true",
+                                    "task.goal_error_units=direction")),
     "step-scaling+direction": ("dense", "pccl", ("task.step_scaling=goal_distance",
                                                  "task.goal_error_features=true",
                                                  "task.goal_error_units=direction")),
     "step-scaling+direction+eps-tightest": (
         "dense", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                           "task.goal_error_units=direction", "replay.epsilon_relabel=tightest")),
+    "step-scaling+direction+utd-4x-small-nets": (
+        "dense", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
+                          "task.goal_error_units=direction", "ddpg.updates_per_epoch=256",
+                          "ddpg.hidden=[256, 256]")),
+    "sparse-step-scaling+direction+eps-tightest": (
+        "sparse", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
+                           "task.goal_error_units=direction",
+                           "replay.epsilon_relabel=tightest")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
