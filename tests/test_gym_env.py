@@ -173,3 +173,22 @@ def test_from_config_follows_the_run() -> None:
     assert env.epsilon == config.final_precision
     assert env.observation_space["observation"].shape == (13,)
     assert env.task.config.reward == "sparse"
+
+
+def test_goal_distance_step_scaling_env_passes_check_env_and_takes_smaller_steps() -> None:
+    env = PcclReachEnv(step_scaling="goal_distance")
+    checked(env, allowed=("not having a spec",))
+    home, _ = env.reset(seed=3)
+    near = env.task.decode_pose(home["achieved_goal"]) + np.array([0.04, 0, 0, 0, 0, 0, 0])
+    obs, _ = env.reset(options={"goal": near})  # 4 cm away: a step of 1 is 0.06 rad
+    start = obs["observation"][-6:].copy()
+    tool7 = env.task.decode_pose(obs["achieved_goal"])
+    goal7 = env.task.decode_pose(obs["desired_goal"])
+    d_pos, d_orient = env.task.distances(tool7, goal7)
+    expected = min(max(1.5 * (d_pos + d_orient), 1e-3), math.pi / 6)
+    assert expected == pytest.approx(0.06, abs=1e-6)
+    obs, *_ = env.step(np.full(6, 0.5))
+    moved = np.abs(obs["observation"][-6:] - start)[[0, 1, 2, 4, 5]]  # wrist_1 is coupled
+    np.testing.assert_allclose(moved, 0.5 * expected, rtol=1e-9)
+    with pytest.raises(ValueError, match="step_scaling"):
+        PcclReachEnv(step_scaling="bigger")

@@ -68,6 +68,9 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
         wrist_coupling: wrist_1 follows shoulder_lift and elbow (the paper's default).
         position_noise_std: Gaussian noise on reported joint angles (rad).
         goal_config: goal sampling box etc.; default GoalSamplerConfig (coupling as above).
+        step_scaling: 'fixed' (the paper: an action of 1 is pi/6 rad) or 'goal_distance'
+            (an action of 1 is 1.5 x (d_pos + d_orient) rad within [0.001, pi/6]; see
+            TaskConfig.step_scaling).
         render_mode: only None (no rendering).
     """
 
@@ -78,13 +81,14 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
                  orientation_distance: str = "geodesic", wrist_coupling: bool = True,
                  position_noise_std: float = 0.0,
                  goal_config: GoalSamplerConfig | None = None,
+                 step_scaling: str = "fixed",
                  render_mode: str | None = None) -> None:
         if render_mode is not None:
             raise ValueError(f"{ENV_ID} does not render; render_mode must be None, "
                              f"got {render_mode!r}")
         self.task = ReachTask(TaskConfig(
             reward=reward, encoding=encoding, orientation_distance=orientation_distance,
-            max_steps=max_steps, wrist_coupling=wrist_coupling))
+            max_steps=max_steps, wrist_coupling=wrist_coupling, step_scaling=step_scaling))
         goal_config = goal_config or GoalSamplerConfig(wrist_coupling=wrist_coupling)
         if goal_config.wrist_coupling != wrist_coupling:
             raise ValueError("goal_config.wrist_coupling and wrist_coupling must agree")
