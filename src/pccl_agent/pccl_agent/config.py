@@ -35,6 +35,35 @@ DEFAULT_FINAL_PRECISION = ScheduleConfig().em
 """e_m, which the paper does not state: 5 cm / 0.05 rad (2.9 deg), FetchReach's threshold.
 Results are always reported on the ladder 0.01/0.02/0.05/0.10 besides e_m."""
 
+PRESETS: dict[str, dict[str, dict[str, Any]]] = {
+    "paper": {},
+    "precise": {
+        "task": {"step_scaling": "goal_distance", "goal_error_features": True,
+                 "goal_error_units": "direction"},
+        "replay": {"epsilon_relabel": "tightest"},
+        "curriculum": {"em": 0.02},
+    },
+}
+"""Named starting points for ``train --preset``: 'paper' is the paper's recipe (the
+defaults); 'precise' is the best combination of the ablation table for fine reaching:
+fine-motion steps near the goal, scale-free goal-error inputs, epsilon relabelling, and the
+curriculum tightening to 2 cm / 0.02 rad (docs/results/README.md, docs/benchmarks.md)."""
+
+
+def preset_overrides(name: str) -> dict[str, dict[str, Any]]:
+    """A copy of the overrides of preset ``name``; ConfigError naming the known ones."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset '{name}'; known: {sorted(PRESETS)}")
+    return {section: dict(fields) for section, fields in PRESETS[name].items()}
+
+
+def preset_set_items(name: str) -> tuple[str, ...]:
+    """Preset ``name`` as ``--set SECTION.FIELD=VALUE`` items (YAML-typed values)."""
+    return tuple(f"{section}.{field}={yaml.safe_dump(value).splitlines()[0]}"
+                 for section, fields in preset_overrides(name).items()
+                 for field, value in fields.items())
+
+
 CURRICULUM_ALIASES = {"pccl": "power", "none": "constant"}
 """``--curriculum pccl`` is the paper's power decay; ``none`` is its fixed-e_m baseline."""
 

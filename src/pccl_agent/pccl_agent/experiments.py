@@ -25,7 +25,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pccl_agent.config import PAPER_CURRICULUM
+from pccl_agent.config import PAPER_CURRICULUM, preset_set_items
 
 PAPER_EPOCHS = 3000
 METHODS = {"ddpg": "none", "pccl": "pccl"}
@@ -117,6 +117,10 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "sparse", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                            "task.goal_error_units=direction",
                            "replay.epsilon_relabel=tightest")),
+    "precise": ("dense", "pccl", preset_set_items("precise")),
+    "precise-without-eps-relabel": ("dense", "pccl", tuple(
+        item for item in preset_set_items("precise") if not item.startswith("replay."))),
+    "sparse-precise": ("sparse", "pccl", preset_set_items("precise")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",

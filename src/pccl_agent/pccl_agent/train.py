@@ -21,11 +21,13 @@ import yaml
 from pccl_agent.checkpoint import CheckpointError
 from pccl_agent.config import (
     CURRICULUM_ALIASES,
+    PRESETS,
     ConfigError,
     ExperimentConfig,
     apply_overrides,
     load_yaml,
     paper_defaults_for,
+    preset_overrides,
 )
 from pccl_curriculum.schedules import KINDS
 from pccl_msgs_py.arm import ArmTimeoutError
@@ -59,10 +61,16 @@ def build_parser() -> argparse.ArgumentParser:
         prog="train",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Precedence: defaults < paper defaults for the reward < --config < flags < --set."
+        epilog="Precedence: defaults < paper defaults for the reward < --preset < --config < "
+               "flags < --set."
                "\nExit codes: 0 done, 2 bad configuration, 3 a node went silent (resumable), "
                "4 a node died.",
     )
+    p.add_argument("--preset", choices=sorted(PRESETS), default="paper",
+                   help="starting recipe: paper (default: the paper's Table I and task) or "
+                        "precise (the ablation table's best for 2 cm / 0.02 rad: fine-motion "
+                        "steps near the goal, scale-free goal-error inputs, epsilon "
+                        "relabelling, e_m 0.02)")
     p.add_argument("--config", metavar="FILE.yaml",
                    help="YAML with sections train/task/ddpg/curriculum/goals")
     p.add_argument("--reward", choices=("dense", "sparse"), help="reward (default dense)")
@@ -96,7 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def resolve_config(args: argparse.Namespace) -> ExperimentConfig:
-    """Defaults < paper defaults for the reward < YAML < flags < --set; validated."""
+    """Defaults < paper defaults for the reward < preset < YAML < flags < --set;
+    validated."""
     file_cfg = load_yaml(args.config) if args.config else {}
     flag_cfg: dict[str, dict[str, Any]] = {}
     for flag, (section, name) in FLAG_FIELDS.items():
@@ -121,6 +130,7 @@ def resolve_config(args: argparse.Namespace) -> ExperimentConfig:
                                                                                   "dense"))
     config = ExperimentConfig()
     apply_overrides(config, {"curriculum": paper_defaults_for(reward)})
+    apply_overrides(config, preset_overrides(args.preset))
     apply_overrides(config, file_cfg)
     apply_overrides(config, flag_cfg)
     return config.validate()
