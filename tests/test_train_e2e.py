@@ -188,3 +188,35 @@ def test_goal_distance_step_scaling_trains_and_its_replay_holds_the_scaled_steps
     inside = np.all((target > limits[:, 0]) & (target < limits[:, 1]), axis=1)
     assert inside.mean() > 0.2 and scales.min() < 0.5  # near-goal steps were scaled down
     np.testing.assert_allclose(change[inside][:, free], expected[inside], atol=2e-6)  # float32
+
+
+def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
+    from pccl_agent.config import PRESETS, ConfigError, preset_overrides, preset_set_items
+
+    args = train.build_parser().parse_args(["--preset", "precise"])
+    precise = train.resolve_config(args)
+    assert precise.task.step_scaling == "goal_distance"
+    assert precise.task.goal_error_features and precise.task.goal_error_units == "direction"
+    assert precise.replay.epsilon_relabel == "tightest" and precise.curriculum.em == 0.02
+    assert precise.curriculum.e0 == 0.15  # the paper's dense start stays
+    paper = train.resolve_config(train.build_parser().parse_args([]))
+    assert paper.task.step_scaling == "fixed" and paper.curriculum.em == 0.05
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("curriculum: {em: 0.03}\n")
+    layered = train.resolve_config(train.build_parser().parse_args(
+        ["--preset", "precise", "--config", str(cfg), "--set", "task.step_gain=2.0"]))
+    assert layered.curriculum.em == 0.03 and layered.task.step_gain == 2.0
+    assert layered.task.step_scaling == "goal_distance"
+    # the --set form used by the experiment rows resolves to the same config
+    via_set = train.resolve_config(train.build_parser().parse_args(
+        [arg for item in preset_set_items("precise") for arg in ("--set", item)]))
+    assert via_set.to_dict() == precise.to_dict()
+    assert set(PRESETS) == {"paper", "precise"}
+    with pytest.raises(ConfigError, match="unknown preset"):
+        preset_overrides("fastest")
+
+
+def test_an_unknown_preset_is_refused_by_the_parser(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        train.main(["--preset", "fastest"])
+    assert exc.value.code == 2 and "fastest" in capsys.readouterr().err
