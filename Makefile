@@ -7,7 +7,7 @@ STAMP := $(VENV)/.pccl-installed
 PACKAGES := src/pccl_msgs_py src/pccl_sim_bridge src/pccl_curriculum src/pccl_agent
 ARGS ?=
 
-.PHONY: venv train test lint bench experiments report fig1 clean-venv
+.PHONY: venv train train-precise test lint bench experiments report fig1 clean-venv
 
 venv: $(STAMP)
 
@@ -21,6 +21,10 @@ $(STAMP): requirements.txt requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/set
 ## Train on the embedded simulator with the paper's defaults (pass flags with ARGS="...").
 train: $(STAMP)
 	$(PY) -m pccl_agent.train $(ARGS)
+
+## Train the ablation table's best recipe for 2 cm / 0.02 rad (train --preset precise).
+train-precise: $(STAMP)
+	$(PY) -m pccl_agent.train --preset precise $(ARGS)
 
 ## Run the whole test suite (unit, ROS graph over real DDS, end-to-end smoke).
 test: $(STAMP)

@@ -109,6 +109,10 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "step-scaling+direction+eps-tightest": (
         "dense", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                           "task.goal_error_units=direction", "replay.epsilon_relabel=tightest")),
+    "step-scaling+direction+gain-0.5": ("dense", "pccl", ("task.step_scaling=goal_distance",
+                                                          "task.goal_error_features=true",
+                                                          "task.goal_error_units=direction",
+                                                          "task.step_gain=0.5")),
     "step-scaling+direction+utd-4x-small-nets": (
         "dense", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                           "task.goal_error_units=direction", "ddpg.updates_per_epoch=256",
