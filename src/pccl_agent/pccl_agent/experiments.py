@@ -121,9 +121,19 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "sparse", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                            "task.goal_error_units=direction",
                            "replay.epsilon_relabel=tightest")),
+    "precise+eps-tightest": ("dense", "pccl", ("task.step_scaling=goal_distance",
+                                               "task.goal_error_features=true",
+                                               "task.goal_error_units=direction",
+                                               "replay.epsilon_relabel=tightest",
+                                               "curriculum.em=0.02")),
+    "precise-gain-1.5": ("dense", "pccl", ("task.step_scaling=goal_distance",
+                                           "task.goal_error_features=true",
+                                           "task.goal_error_units=direction",
+                                           "curriculum.em=0.02")),
     "precise": ("dense", "pccl", preset_set_items("precise")),
-    "precise-without-eps-relabel": ("dense", "pccl", tuple(
-        item for item in preset_set_items("precise") if not item.startswith("replay."))),
+    "precise-gain-0.25": ("dense", "pccl", tuple(
+        "task.step_gain=0.25" if item.startswith("task.step_gain=") else item
+        for item in preset_set_items("precise"))),
     "sparse-precise": ("sparse", "pccl", preset_set_items("precise")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
