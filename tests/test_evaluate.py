@@ -251,3 +251,27 @@ def test_with_sensor_noise_success_is_judged_on_the_true_pose() -> None:
     np.testing.assert_allclose(noisy.true_tool_pose7()[:3], start.position, atol=1e-12)
     reported = noisy.step(np.zeros(6))
     assert np.linalg.norm(reported.ee_position - start.position) > 1e-3  # readings are noisy
+
+
+def test_failure_diagnosis_accounts_for_every_goal(run_dir: Path, capsys) -> None:
+    """benchmarks/diagnose_failures.py: success + at rest + moving = the goals asked for,
+    and its successes agree with evaluate's on the same goal stream."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
+    spec = importlib.util.spec_from_file_location("diagnose_failures", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.main(["--checkpoint", str(run_dir), "--epsilon", "0.3", "--episodes",
+                        "6"]) == 0
+    rows = {line.split("|")[1].strip(): int(line.split("|")[2])
+            for line in capsys.readouterr().out.splitlines()
+            if line.startswith("| ") and line.split("|")[2].strip().isdigit()}
+    assert sum(rows.values()) == 6 and set(rows) == {"success", "failed, at rest",
+                                                      "failed, still moving"}
+    json_path = run_dir / "diag_eval.json"
+    assert evaluate.main(["--checkpoint", str(run_dir), "--episodes", "6", "--epsilon", "0.3",
+                          "--ladder", "", "--json", str(json_path)]) == 0
+    results = json.loads(json_path.read_text())["results"]
+    assert [r["successes"] for r in results if r["epsilon"] == 0.3] == [rows["success"]]
+    assert module.main(["--checkpoint", str(run_dir), "--epsilon", "2"]) == 2
