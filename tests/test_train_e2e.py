@@ -49,10 +49,13 @@ def test_ros_training_smoke_uses_the_curriculum_nodes_epsilon(ros_domain: int,
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize("preset", ["paper", "precise"])  # precise: agent-side step scaling
 def test_ros_and_inproc_transports_give_identical_transitions(ros_domain: int,
-                                                              tmp_path: Path) -> None:
+                                                              tmp_path: Path,
+                                                              preset: str) -> None:
     common = ["--epochs", "2", "--eval-every", "2", "--eval-goals", "2", "--buffer-size",
-              "5000", "--no-progress", "--set", "train.persist_replay=true", "--seed", "7"]
+              "5000", "--no-progress", "--set", "train.persist_replay=true", "--seed", "7",
+              "--preset", preset]
     runs = {}
     for transport in ("ros", "inproc"):
         run_dir = tmp_path / transport
