@@ -113,6 +113,12 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                                                           "task.goal_error_features=true",
                                                           "task.goal_error_units=direction",
                                                           "task.step_gain=0.5")),
+    "step-scaling+direction+gain-0.5+td3": ("dense", "pccl", (
+        "task.step_scaling=goal_distance", "task.goal_error_features=true",
+        "task.goal_error_units=direction", "task.step_gain=0.5", "ddpg.algorithm=td3")),
+    "step-scaling+direction+gain-0.5+normalize": ("dense", "pccl", (
+        "task.step_scaling=goal_distance", "task.goal_error_features=true",
+        "task.goal_error_units=direction", "task.step_gain=0.5", "ddpg.normalize_inputs=true")),
     "step-scaling+direction+utd-4x-small-nets": (
         "dense", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                           "task.goal_error_units=direction", "ddpg.updates_per_epoch=256",
