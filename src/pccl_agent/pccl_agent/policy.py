@@ -1,6 +1,7 @@
 """A trained policy loaded from a run folder: the run's config, its task and its actor.
 
-Shared by ``evaluate`` and (later) a ``serve`` node; ROS-free and MuJoCo-free. The
+Shared by ``evaluate``, ``serve`` and ``render`` (each steps it with
+``rollout.reach_steps``); ROS-free and MuJoCo-free. The
 checkpoint is read with ``torch.load(weights_only=True)`` (``checkpoint.load_checkpoint``),
 so a crafted file is refused before any of its code can run, and the network is checked
 against the task the run's ``config.yaml`` describes, so a policy is never fed inputs of
@@ -66,12 +67,6 @@ class TrainedPolicy:
     def act_on(self, state: ArmState, desired7: np.ndarray, epsilon: float) -> np.ndarray:
         """Greedy action (6,) for an arm state and a goal pose (7,) = position + quat xyzw."""
         return self.act(self.task.state_vector(state), self.task.encode_pose(desired7), epsilon)
-
-    def increment(self, state: ArmState, desired7: np.ndarray, epsilon: float) -> np.ndarray:
-        """Joint increment (6,) rad the policy commands from ``state`` towards ``desired7``."""
-        return self.task.action_to_increment(self.act_on(state, desired7, epsilon),
-                                             state.joint_positions, self.task.pose7(state),
-                                             desired7)
 
 
 def load_run_config(config_path: Path) -> ExperimentConfig:
