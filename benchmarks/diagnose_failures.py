@@ -6,6 +6,8 @@ For each of N fresh goals (the evaluation's goal stream) the greedy policy reach
 - *at rest*: the last ``--window`` steps moved no joint more than ``--rest-rad`` in all: the
   arm sits at a zero of the policy's action (a resting point of the closed loop) that is
   not the goal. Its distance from the goal is the policy's steady-state error.
+- *at rest at a joint limit*: the same, with a joint within ``--rest-rad`` of its limit
+  (the policy pushes into the limit, e.g. the elbow's +-pi, instead of going round).
 - *moving*: still moving at the horizon (oscillating or drifting).
 
 Prints a markdown table: counts, and for at-rest failures the median final position and
@@ -46,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     from pccl_agent.policy import load_policy
     from pccl_agent.rollout import reach_steps
     from pccl_agent.trainer import EVAL_SEED_OFFSET
+    from pccl_msgs_py.contract import POSITION_LIMITS
     from pccl_sim_bridge.goal_sampler import GoalSampler
     from pccl_sim_bridge.inproc_arm import InProcessArm
     from pccl_sim_bridge.kinematics import UR5eKinematics
@@ -56,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     kinematics = UR5eKinematics()
     sampler = GoalSampler(policy.config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
     arm = InProcessArm(SimConfig(mode="kinematic"), kinematics)
-    succeeded, resting, moving = 0, [], []
+    succeeded, resting, at_limit, moving = 0, [], [], []
     for _ in range(args.episodes):
         goal = sampler.sample()
         desired7 = np.concatenate([goal.position, goal.quat_xyzw])
@@ -69,7 +72,13 @@ def main(argv: list[str] | None = None) -> int:
         joints = np.array([r.next_state.joint_positions for r in records[-args.window:]])
         errors = tuple(float(d) for d in task.distances(records[-1].achieved7, desired7))
         motion = float(np.abs(joints - joints[-1]).max()) if len(joints) > 1 else np.inf
-        (resting if motion <= args.rest_rad else moving).append(errors)
+        margin = np.minimum(joints[-1] - POSITION_LIMITS[:, 0], POSITION_LIMITS[:, 1] - joints[-1])
+        if motion > args.rest_rad:
+            moving.append(errors)
+        elif margin.min() <= args.rest_rad:
+            at_limit.append(errors)
+        else:
+            resting.append(errors)
 
     def median(values: list[tuple[float, float]], i: int) -> str:
         return f"{statistics.median(v[i] for v in values):.3f}" if values else ""
@@ -79,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     print("|---|---:|---:|---:|")
     print(f"| success | {succeeded} | | |")
     print(f"| failed, at rest | {len(resting)} | {median(resting, 0)} | {median(resting, 1)} |")
+    print(f"| failed, at rest at a joint limit | {len(at_limit)} | {median(at_limit, 0)} | "
+          f"{median(at_limit, 1)} |")
     print(f"| failed, still moving | {len(moving)} | {median(moving, 0)} | {median(moving, 1)} |")
     return 0
 

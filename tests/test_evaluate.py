@@ -267,8 +267,8 @@ def test_failure_diagnosis_accounts_for_every_goal(run_dir: Path, capsys) -> Non
     rows = {line.split("|")[1].strip(): int(line.split("|")[2])
             for line in capsys.readouterr().out.splitlines()
             if line.startswith("| ") and line.split("|")[2].strip().isdigit()}
-    assert sum(rows.values()) == 6 and set(rows) == {"success", "failed, at rest",
-                                                      "failed, still moving"}
+    assert sum(rows.values()) == 6 and set(rows) == {
+        "success", "failed, at rest", "failed, at rest at a joint limit", "failed, still moving"}
     json_path = run_dir / "diag_eval.json"
     assert evaluate.main(["--checkpoint", str(run_dir), "--episodes", "6", "--epsilon", "0.3",
                           "--ladder", "", "--json", str(json_path)]) == 0
