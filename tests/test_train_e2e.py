@@ -200,7 +200,7 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
     precise = train.resolve_config(args)
     assert precise.task.step_scaling == "goal_distance"
     assert precise.task.goal_error_features and precise.task.goal_error_units == "direction"
-    assert precise.task.step_gain == 0.5 and precise.curriculum.em == 0.02
+    assert precise.task.step_gain == 0.25 and precise.curriculum.em == 0.02
     assert precise.curriculum.e0 == 0.15  # the paper's dense start stays
     paper = train.resolve_config(train.build_parser().parse_args([]))
     assert paper.task.step_scaling == "fixed" and paper.curriculum.em == 0.05
@@ -210,10 +210,20 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
         ["--preset", "precise", "--config", str(cfg), "--set", "task.step_gain=2.0"]))
     assert layered.curriculum.em == 0.03 and layered.task.step_gain == 2.0
     assert layered.task.step_scaling == "goal_distance"
-    # the --set form used by the experiment rows resolves to the same config
+    # the --set form resolves to the same config, and so does the ablation row it came from
     via_set = train.resolve_config(train.build_parser().parse_args(
         [arg for item in preset_set_items("precise") for arg in ("--set", item)]))
     assert via_set.to_dict() == precise.to_dict()
+    from pccl_agent.experiments import ABLATIONS, PRESET_ROWS
+
+    for preset, row in PRESET_ROWS.items():
+        reward, curriculum, sets = ABLATIONS[row]
+        assert (reward, curriculum) == ("dense", "pccl")
+        from_row = train.resolve_config(train.build_parser().parse_args(
+            [arg for item in sets for arg in ("--set", item)]))
+        from_preset = train.resolve_config(train.build_parser().parse_args(
+            ["--preset", preset]))
+        assert from_row.to_dict() == from_preset.to_dict(), row
     assert set(PRESETS) == {"paper", "precise"}
     with pytest.raises(ConfigError, match="unknown preset"):
         preset_overrides("fastest")

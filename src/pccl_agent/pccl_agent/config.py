@@ -38,17 +38,18 @@ Results are always reported on the ladder 0.01/0.02/0.05/0.10 besides e_m."""
 PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {},
     "precise": {
-        "task": {"step_scaling": "goal_distance", "step_gain": 0.5,
+        "task": {"step_scaling": "goal_distance", "step_gain": 0.25,
                  "goal_error_features": True, "goal_error_units": "direction"},
         "curriculum": {"em": 0.02},
     },
 }
 """Named starting points for ``train --preset``: 'paper' is the paper's recipe (the
 defaults); 'precise' is the best combination of the ablation table for fine reaching:
-fine-motion steps near the goal (gain 0.5: a lower gain leaves the policy's resting points
-closer to the goal), scale-free goal-error inputs, and the curriculum tightening to 2 cm /
-0.02 rad (docs/results/README.md, docs/benchmarks.md section 11). Epsilon relabelling is
-left out: it made the 1500-epoch run worse at 2 cm."""
+fine-motion steps near the goal (gain 0.25: a lower gain leaves the policy's resting points
+closer to the goal; 1.5, 0.5 and 0.25 measured), scale-free goal-error inputs, and the
+curriculum tightening to 2 cm / 0.02 rad: the ablation row ``precise-gain-0.25``
+(docs/results/README.md, docs/benchmarks.md section 11). Epsilon relabelling is left out:
+it made the 1500-epoch run worse at 2 cm."""
 
 
 def preset_overrides(name: str) -> dict[str, dict[str, Any]]:

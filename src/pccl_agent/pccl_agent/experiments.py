@@ -25,7 +25,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pccl_agent.config import PAPER_CURRICULUM, preset_set_items
+from pccl_agent.config import PAPER_CURRICULUM
 
 PAPER_EPOCHS = 3000
 METHODS = {"ddpg": "none", "pccl": "pccl"}
@@ -77,6 +77,11 @@ class Grid:
     name: str
     specs: list[RunSpec] = field(default_factory=list)
 
+
+_PRECISE_BASE = ("task.step_scaling=goal_distance", "task.goal_error_features=true",
+                 "task.goal_error_units=direction", "curriculum.em=0.02")
+PRESET_ROWS = {"precise": "precise-gain-0.25"}
+"""The ablation row each train preset was chosen from (a test keeps the two identical)."""
 
 ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "paper": ("dense", "pccl", ()),
@@ -132,15 +137,10 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                                                "task.goal_error_units=direction",
                                                "replay.epsilon_relabel=tightest",
                                                "curriculum.em=0.02")),
-    "precise-gain-1.5": ("dense", "pccl", ("task.step_scaling=goal_distance",
-                                           "task.goal_error_features=true",
-                                           "task.goal_error_units=direction",
-                                           "curriculum.em=0.02")),
-    "precise": ("dense", "pccl", preset_set_items("precise")),
-    "precise-gain-0.25": ("dense", "pccl", tuple(
-        "task.step_gain=0.25" if item.startswith("task.step_gain=") else item
-        for item in preset_set_items("precise"))),
-    "sparse-precise": ("sparse", "pccl", preset_set_items("precise")),
+    "precise-gain-1.5": ("dense", "pccl", _PRECISE_BASE),
+    "precise-gain-0.5": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
+    "precise-gain-0.25": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25")),
+    "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
