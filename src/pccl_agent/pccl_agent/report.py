@@ -319,7 +319,7 @@ def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:
 
 
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
-    from pccl_agent.experiments import ABLATIONS
+    from pccl_agent.experiments import ABLATIONS, PRESET_ROWS
 
     groups: dict[str, list[Run]] = {}
     for r in runs:
@@ -350,6 +350,10 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
               "each run's own, measured while other runs and test sessions shared the two "
               "cores, so it moves by up to ~2x with the load; compare learning by the ladder "
               "and env steps, and costs by `docs/benchmarks.md`.", ""]
+    presets = [f"`train --preset {preset}` is the row `{row}`"
+               for preset, row in PRESET_ROWS.items() if cells.get(row, {}).get("seeds")]
+    if presets:
+        lines += ["; ".join(presets) + ".", ""]
     lines += runs_table(cells)
     return lines, {"kind": "ablations", "epochs": epochs, "cells": cells}
 
