@@ -56,11 +56,12 @@ def reach_steps(task: ReachTask, act: Callable[[np.ndarray], np.ndarray], arm: A
     """
     goal_vec = task.encode_pose(desired7)
     state_vec = task.state_vector(state)
+    tool7 = task.pose7(state)
     for _ in range(max_steps):
         obs = task.observation(state_vec, goal_vec, epsilon)
         action = act(obs)
         next_state = arm.step(task.action_to_increment(action, state.joint_positions,
-                                                        task.pose7(state), desired7))
+                                                        tool7, desired7))
         next_vec = task.state_vector(next_state)
         achieved7 = task.pose7(next_state)
         reward, success_arr = task.compute_reward(achieved7, desired7, epsilon)
@@ -68,7 +69,7 @@ def reach_steps(task: ReachTask, act: Callable[[np.ndarray], np.ndarray], arm: A
         yield StepRecord(state_vec, action, next_state, next_vec, achieved7, reward, success)
         if success:
             return
-        state, state_vec = next_state, next_vec
+        state, state_vec, tool7 = next_state, next_vec, achieved7
 
 
 def run_episode(task: ReachTask, agent: DDPG, arm: Arm, goal: Goal, epsilon: float,
