@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from pccl_agent.checkpoint import load_checkpoint
+from pccl_msgs_py import contract
 
 SIM = ("pccl_sim_bridge.sim_node", "--ros-args", "-p", "mode:=kinematic",
        "-p", "idle_publish_hz:=0.0")
@@ -62,7 +63,11 @@ def test_arm_killed_mid_training_is_waited_for_and_training_continues(
     node_processes.start(*SIM)
     _, err = train.communicate(timeout=120)
     assert train.returncode == 0, err[-3000:]
-    assert "pccl/ee_pose" in err or "joint_states" in err  # the silent topic is named
+    # The interface that went silent is named: the kill lands either mid-step (a topic) or,
+    # less often, while the agent waits on a reset (the service).
+    silent_interfaces = (contract.EE_POSE_TOPIC, contract.JOINT_STATES_TOPIC,
+                         contract.RESET_SERVICE)
+    assert any(name in err for name in silent_interfaces), err[-3000:]
     assert "episode dropped" in err
     assert epochs_done(run_dir) == list(range(6))  # no epoch missing or duplicated
     assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] == 6

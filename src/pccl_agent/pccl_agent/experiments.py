@@ -140,6 +140,8 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-1.5": ("dense", "pccl", _PRECISE_BASE),
     "precise-gain-0.5": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
     "precise-gain-0.25": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25")),
+    "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
+                                                      "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
