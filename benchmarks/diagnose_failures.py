@@ -10,9 +10,17 @@ For each of N fresh goals (the evaluation's goal stream) the greedy policy reach
   (the policy pushes into the limit, e.g. the elbow's +-pi, instead of going round).
 - *moving*: still moving at the horizon (oscillating or drifting).
 
-Prints a markdown table: counts, and for at-rest failures the median final position and
-orientation error. This is how docs/benchmarks.md section 11 found that failures of the
-step-scaled policies are resting points 2-5 cm off the goal rather than slow convergence.
+For every failure it also asks whether the goal can be reached from where the reach ended:
+damped least squares on the 6-D pose error, over the joints the policy drives (five with
+the paper's wrist coupling, six without) and within the joint limits. If that descent
+gets within ``--epsilon`` the failure is the policy's imprecision; if not, the reach ended
+in a local minimum of the pose error (with the coupling, another inverse-kinematics branch
+can have a residual error no coupled motion removes), which no amount of fine control fixes.
+
+Prints a markdown table: counts, how many of them local descent rescues, and the median
+final position and orientation error. This is how docs/benchmarks.md section 11 found that
+failures of the step-scaled policies are resting points 2-5 cm off the goal rather than slow
+convergence.
 
     .venv/bin/python benchmarks/diagnose_failures.py --checkpoint RUN_DIR --epsilon 0.02
 """
@@ -24,6 +32,45 @@ import statistics
 import sys
 
 import numpy as np
+
+
+def descent_reaches(kinematics, task, joints: np.ndarray, desired7: np.ndarray,
+                    epsilon: float, iterations: int = 300) -> bool:
+    """True when damped least squares from ``joints`` (6,) gets the tool within
+    ``epsilon`` of ``desired7`` (m and rad) moving only the joints the task drives."""
+    from pccl_msgs_py.contract import POSITION_LIMITS
+    from pccl_sim_bridge.goal_sampler import couple_wrist
+
+    coupled = task.config.wrist_coupling
+    driven = [0, 1, 2, 4, 5] if coupled else list(range(6))
+    goal_vec = task.encode_pose(desired7)
+    padding = np.zeros(task.state_dim - task.goal_dim)
+
+    def arm_joints(q: np.ndarray) -> np.ndarray:
+        q = np.clip(q, POSITION_LIMITS[:, 0], POSITION_LIMITS[:, 1])
+        return couple_wrist(q) if coupled else q
+
+    def tool7(q: np.ndarray) -> np.ndarray:
+        pose = kinematics.fk(arm_joints(q))
+        return np.concatenate([pose.position, pose.quat_xyzw])
+
+    def error6(q: np.ndarray) -> np.ndarray:
+        return task.goal_error(np.concatenate([task.encode_pose(tool7(q)), padding]), goal_vec)
+
+    q = arm_joints(np.asarray(joints, dtype=np.float64))
+    for _ in range(iterations):
+        error = error6(q)
+        jacobian = np.empty((6, len(driven)))
+        for column, joint in enumerate(driven):
+            nudged = q.copy()
+            nudged[joint] += 1e-6
+            jacobian[:, column] = (error6(nudged) - error) / 1e-6
+        step = np.linalg.solve(jacobian.T @ jacobian + 1e-4 * np.eye(len(driven)),
+                               -jacobian.T @ error)
+        q[driven] += np.clip(step, -0.05, 0.05)
+        q = arm_joints(q)
+    d_pos, d_orient = task.distances(tool7(q), desired7)
+    return bool(d_pos <= epsilon and d_orient <= epsilon)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,24 +120,28 @@ def main(argv: list[str] | None = None) -> int:
         errors = tuple(float(d) for d in task.distances(records[-1].achieved7, desired7))
         motion = float(np.abs(joints - joints[-1]).max()) if len(joints) > 1 else np.inf
         margin = np.minimum(joints[-1] - POSITION_LIMITS[:, 0], POSITION_LIMITS[:, 1] - joints[-1])
+        outcome = (*errors, descent_reaches(kinematics, task, joints[-1], desired7,
+                                            args.epsilon))
         if motion > args.rest_rad:
-            moving.append(errors)
+            moving.append(outcome)
         elif margin.min() <= args.rest_rad:
-            at_limit.append(errors)
+            at_limit.append(outcome)
         else:
-            resting.append(errors)
+            resting.append(outcome)
 
-    def median(values: list[tuple[float, float]], i: int) -> str:
+    def median(values: list[tuple[float, float, bool]], i: int) -> str:
         return f"{statistics.median(v[i] for v in values):.3f}" if values else ""
 
     print(f"{args.checkpoint}, epsilon {args.epsilon:g}, {args.episodes} goals:\n")
-    print("| outcome | reaches | median final pos err m | median final orient err rad |")
-    print("|---|---:|---:|---:|")
-    print(f"| success | {succeeded} | | |")
-    print(f"| failed, at rest | {len(resting)} | {median(resting, 0)} | {median(resting, 1)} |")
-    print(f"| failed, at rest at a joint limit | {len(at_limit)} | {median(at_limit, 0)} | "
-          f"{median(at_limit, 1)} |")
-    print(f"| failed, still moving | {len(moving)} | {median(moving, 0)} | {median(moving, 1)} |")
+    print("| outcome | reaches | of them reachable by local descent | median final pos err m "
+          "| median final orient err rad |")
+    print("|---|---:|---:|---:|---:|")
+    print(f"| success | {succeeded} | | | |")
+    for label, rows in (("failed, at rest", resting),
+                        ("failed, at rest at a joint limit", at_limit),
+                        ("failed, still moving", moving)):
+        rescued = sum(1 for row in rows if row[2])
+        print(f"| {label} | {len(rows)} | {rescued} | {median(rows, 0)} | {median(rows, 1)} |")
     return 0
 
 

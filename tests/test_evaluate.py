@@ -275,3 +275,28 @@ def test_failure_diagnosis_accounts_for_every_goal(run_dir: Path, capsys) -> Non
     results = json.loads(json_path.read_text())["results"]
     assert [r["successes"] for r in results if r["epsilon"] == 0.3] == [rows["success"]]
     assert module.main(["--checkpoint", str(run_dir), "--epsilon", "2"]) == 2
+
+
+def test_failure_diagnosis_descent_tells_a_near_miss_from_an_unreachable_goal() -> None:
+    """A coupled goal 0.1 rad away in joint space is reachable by local descent; a goal
+    3 m from the base is not, coupled or free."""
+    import importlib.util
+
+    from pccl_agent.task import ReachTask, TaskConfig
+    from pccl_sim_bridge.goal_sampler import GoalSampler
+    from pccl_sim_bridge.kinematics import UR5eKinematics
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
+    spec = importlib.util.spec_from_file_location("diagnose_failures", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    kinematics = UR5eKinematics()
+    goal = GoalSampler(kinematics=kinematics, seed=3).sample()
+    desired7 = np.concatenate([goal.position, goal.quat_xyzw])
+    near = goal.joint_positions + np.array([0.1, -0.1, 0.1, 0.0, 0.1, -0.1])
+    far7 = desired7.copy()
+    far7[:3] = [3.0, 0.0, 0.5]
+    for coupled in (True, False):
+        task = ReachTask(TaskConfig(wrist_coupling=coupled))
+        assert module.descent_reaches(kinematics, task, near, desired7, 0.01)
+        assert not module.descent_reaches(kinematics, task, near, far7, 0.01)

@@ -233,3 +233,19 @@ def test_an_unknown_preset_is_refused_by_the_parser(capsys) -> None:
     with pytest.raises(SystemExit) as exc:
         train.main(["--preset", "fastest"])
     assert exc.value.code == 2 and "fastest" in capsys.readouterr().err
+
+
+def test_a_free_wrist_may_chase_the_papers_coupled_goals_but_not_the_reverse(
+        tmp_path: Path, capsys) -> None:
+    free = train.resolve_config(train.build_parser().parse_args(
+        ["--set", "task.wrist_coupling=false"]))
+    assert not free.task.wrist_coupling and free.goals.wrist_coupling  # paper's goals
+    assert train.main(["--transport", "inproc", *TINY, *LOOSE, "--run-dir",
+                       str(tmp_path / "free"), "--set", "task.wrist_coupling=false"]) == 0
+    assert load_checkpoint(tmp_path / "free" / "checkpoint.pt")["epoch"] == 3
+    # a coupled arm cannot reach goals whose wrist_1 is free: refused before anything runs
+    assert train.main(["--transport", "inproc", *TINY, "--run-dir", str(tmp_path / "bad"),
+                       "--set", "goals.wrist_coupling=false"]) == 2
+    err = capsys.readouterr().err
+    assert "task.wrist_coupling" in err and "goals.wrist_coupling" in err
+    assert not (tmp_path / "bad").exists()

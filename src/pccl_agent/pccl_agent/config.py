@@ -158,9 +158,13 @@ class ExperimentConfig:
                 getattr(self, section.name).validate()
             except ValueError as exc:
                 raise ConfigError(f"{section.name}: {exc}") from exc
-        if self.goals.wrist_coupling != self.task.wrist_coupling:
-            raise ConfigError("goals.wrist_coupling and task.wrist_coupling must agree: a "
-                              "coupled policy cannot reach uncoupled goals")
+        # A free wrist_1 can still reach the paper's coupled goals (they are a subset);
+        # the reverse is not true.
+        if self.task.wrist_coupling and not self.goals.wrist_coupling:
+            raise ConfigError("task.wrist_coupling is on but goals.wrist_coupling is off: a "
+                              "coupled arm cannot reach uncoupled goals (turn both off, or "
+                              "only task.wrist_coupling to drive all six joints towards the "
+                              "paper's goals)")
         if self.task.step_scaling == "goal_distance" and self.replay.her_strategy != "none":
             raise ConfigError("task.step_scaling 'goal_distance' cannot be combined with "
                               f"replay.her_strategy '{self.replay.her_strategy}': the step an "

@@ -78,8 +78,9 @@ class Grid:
     specs: list[RunSpec] = field(default_factory=list)
 
 
-_PRECISE_BASE = ("task.step_scaling=goal_distance", "task.goal_error_features=true",
-                 "task.goal_error_units=direction", "curriculum.em=0.02")
+_PRECISE_INPUTS = ("task.step_scaling=goal_distance", "task.goal_error_features=true",
+                   "task.goal_error_units=direction")
+_PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
 PRESET_ROWS = {"precise": "precise-gain-0.25"}
 """The ablation row each train preset was chosen from (a test keeps the two identical)."""
 
@@ -140,6 +141,10 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-1.5": ("dense", "pccl", _PRECISE_BASE),
     "precise-gain-0.5": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
     "precise-gain-0.25": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25")),
+    "precise-gain-0.25+free-wrist": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
+                                                       "task.wrist_coupling=false")),
+    "precise-gain-0.25+em-0.01": ("dense", "pccl", (*_PRECISE_INPUTS, "curriculum.em=0.01",
+                                                    "task.step_gain=0.25")),
     "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
