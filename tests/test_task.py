@@ -231,6 +231,35 @@ def test_goal_error_features_are_the_error_in_units_of_epsilon(encoding: str) ->
     np.testing.assert_allclose(batch, np.tile(obs, (4, 1)))
 
 
+@pytest.mark.parametrize("encoding", ["rpy", "quat"])
+@pytest.mark.parametrize("units", ["epsilon", "direction"])
+def test_per_step_observation_equals_the_batch_observation(encoding: str, units: str) -> None:
+    """Rollouts build one observation at a time in plain floats; replay rebuilds them in
+    batches with ufuncs: the two must agree, also at the goal and half a turn away."""
+    from pccl_agent.rotations import rpy_to_quat
+
+    task = ReachTask(TaskConfig(encoding=encoding, goal_error_features=True,
+                                goal_error_units=units))
+    rng = np.random.default_rng(4)
+    n = 200
+    tools = np.concatenate([rng.uniform(-0.5, 0.5, (n, 3)), random_quats(rng, n)], 1)
+    goals = np.concatenate([rng.uniform(-0.5, 0.5, (n, 3)), random_quats(rng, n)], 1)
+    goals[:20] = tools[:20]  # zero error
+    goals[20:40, 3:] = -tools[20:40, 3:]  # the same rotation, other sign
+    goals[40:60, 3:] = np.array([quat_mul(rpy_to_quat(np.array([np.pi, 0.0, 0.0])), q)
+                                 for q in tools[40:60, 3:]])  # half a turn
+    states = np.concatenate([task.encode_pose(tools), rng.uniform(-3, 3, (n, 6))], 1)
+    goal_vecs = task.encode_pose(goals)
+    eps = rng.uniform(0.005, 0.2, n)
+    batch = task.observation(states, goal_vecs, eps)
+    for i in range(n):
+        np.testing.assert_allclose(task.observation(states[i], goal_vecs[i], eps[i]),
+                                   batch[i], rtol=0, atol=1e-9)
+    for q in random_quats(rng, 50):  # and the per-step rpy -> quaternion conversion
+        rpy = quat_to_rpy(q)
+        np.testing.assert_allclose(rpy_to_quat(rpy), rpy_to_quat(rpy[None])[0], atol=1e-15)
+
+
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of xyzw quaternions (test helper, written independently)."""
     ax, ay, az, aw = a

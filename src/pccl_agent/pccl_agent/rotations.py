@@ -56,7 +56,15 @@ def quat_to_rpy(q: np.ndarray) -> np.ndarray:
 
 def rpy_to_quat(rpy: np.ndarray) -> np.ndarray:
     """Unit quaternions (..., 4) xyzw, qw >= 0, of roll-pitch-yaw angles (..., 3)."""
-    r, p, y = np.moveaxis(np.asarray(rpy, dtype=np.float64) / 2.0, -1, 0)
+    rpy = np.asarray(rpy, dtype=np.float64)
+    if rpy.ndim == 1:  # the per-step path, as in quat_to_rpy
+        r, p, y = (angle / 2.0 for angle in rpy.tolist())
+        cr, sr, cp, sp = math.cos(r), math.sin(r), math.cos(p), math.sin(p)
+        cy, sy = math.cos(y), math.sin(y)
+        xyzw = [sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy]
+        return np.array([-v for v in xyzw] if xyzw[3] < 0 else xyzw)
+    r, p, y = np.moveaxis(rpy / 2.0, -1, 0)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     q = np.stack([
         sr * cp * cy - cr * sp * sy,

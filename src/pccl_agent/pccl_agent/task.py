@@ -159,6 +159,12 @@ class ReachTask:
     def observation(self, state_vec: np.ndarray, goal_vec: np.ndarray,
                     epsilon: float | np.ndarray) -> np.ndarray:
         """The UVFA input (..., obs_dim) = concat(state, goal, epsilon[, goal error / eps])."""
+        if np.ndim(state_vec) == 1 and np.ndim(goal_vec) == 1 and np.ndim(epsilon) == 0:
+            eps_one = np.array([float(epsilon)])  # the per-step path: no broadcasting
+            parts = [state_vec, goal_vec, eps_one]
+            if self.config.goal_error_features:
+                parts.append(self.goal_error_features(state_vec, goal_vec, eps_one))
+            return np.concatenate(parts)
         eps = np.asarray(epsilon, dtype=np.float64)[..., None] * np.ones(
             (*np.shape(state_vec)[:-1], 1))
         parts = [state_vec, goal_vec, eps]
@@ -173,6 +179,10 @@ class ReachTask:
         error = self.goal_error(state_vec, goal_vec)
         if self.config.goal_error_units == "epsilon":
             return np.clip(error / eps, -clip, clip)
+        if error.ndim == 1 and np.size(eps) == 1:  # the per-step path, in plain floats
+            norm_one = max(math.sqrt(float(error @ error)), 1e-12)
+            log_one = math.log(norm_one / float(np.reshape(eps, -1)[0]))
+            return np.append(error / norm_one, min(max(log_one, -clip), clip))
         norm = np.linalg.norm(error, axis=-1, keepdims=True)
         direction = error / np.maximum(norm, 1e-12)
         log_ratio = np.log(np.maximum(norm, 1e-12) / eps)
@@ -185,6 +195,8 @@ class ReachTask:
         goal_vec = np.asarray(goal_vec, dtype=np.float64)
         tool = self.decode_pose(state_vec[..., :self.goal_dim])
         goal = self.decode_pose(goal_vec)
+        if tool.ndim == 1 and goal.ndim == 1:
+            return _goal_error_one(tool, goal)
         # q_err = q_goal * conj(q_tool), xyzw; its rotation vector is 2 atan2(|v|, w) v/|v|.
         x1, y1, z1, w1 = np.moveaxis(goal[..., 3:], -1, 0)
         x2, y2, z2, w2 = np.moveaxis(tool[..., 3:] * np.array([-1.0, -1.0, -1.0, 1.0]), -1, 0)
@@ -273,3 +285,24 @@ class ReachTask:
             wrist = min(max(paper_wrist_1(lift, elbow), _LIMITS[3][0]), _LIMITS[3][1])
             increment[3] = min(max(wrist - joints[3], -scale), scale)
         return increment
+
+
+def _goal_error_one(tool: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """ReachTask.goal_error for one pose pair (7,), (7,): the per-step path in plain floats
+    (the batch path's ufuncs on 4 numbers cost ~10x more); the same formulas."""
+    tx, ty, tz, qx2, qy2, qz2, w2 = tool.tolist()
+    gx, gy, gz, x1, y1, z1, w1 = goal.tolist()
+    x2, y2, z2 = -qx2, -qy2, -qz2  # conj(q_tool)
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    v = [w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+         w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+         w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2]
+    if w < 0:  # the short way round
+        v, w = [-c for c in v], -w
+    norm = math.hypot(*v)
+    if norm > 1e-12:
+        scale = 2.0 * math.atan2(norm, w) / norm
+        rotvec = [c * scale for c in v]
+    else:
+        rotvec = [2.0 * c for c in v]
+    return np.array([gx - tx, gy - ty, gz - tz, *rotvec])
