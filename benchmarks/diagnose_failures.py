@@ -18,9 +18,10 @@ in a local minimum of the pose error (with the coupling, another inverse-kinemat
 can have a residual error no coupled motion removes), which no amount of fine control fixes.
 
 Prints a markdown table: counts, how many of them local descent rescues, and the median
-final position and orientation error. This is how docs/benchmarks.md section 11 found that
-failures of the step-scaled policies are resting points 2-5 cm off the goal rather than slow
-convergence.
+final position and orientation error; with the coupling, also how many goals lie on its
+first (discontinuous) branch and how many of those were reached. This is how
+docs/benchmarks.md section 11 found that failures of the step-scaled policies are resting
+points 2-5 cm off the goal rather than slow convergence.
 
     .venv/bin/python benchmarks/diagnose_failures.py --checkpoint RUN_DIR --epsilon 0.02
 """
@@ -107,12 +108,17 @@ def main(argv: list[str] | None = None) -> int:
     sampler = GoalSampler(policy.config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
     arm = InProcessArm(SimConfig(mode="kinematic"), kinematics)
     succeeded, resting, at_limit, moving = 0, [], [], []
+    first_branch = [0, 0]  # goals on the coupling's first branch: drawn, reached
     for _ in range(args.episodes):
         goal = sampler.sample()
         desired7 = np.concatenate([goal.position, goal.quat_xyzw])
         records = list(reach_steps(task, lambda obs: policy.agent.act(obs, explore=False), arm,
                                    arm.reset(), desired7, args.epsilon,
                                    task.config.max_steps))
+        lift, elbow = goal.joint_positions[1:3]
+        if policy.config.goals.wrist_coupling and abs(np.pi / 2 + lift) + elbow >= np.pi:
+            first_branch[0] += 1
+            first_branch[1] += int(records[-1].success)
         if records[-1].success:
             succeeded += 1
             continue
@@ -142,6 +148,9 @@ def main(argv: list[str] | None = None) -> int:
                         ("failed, still moving", moving)):
         rescued = sum(1 for row in rows if row[2])
         print(f"| {label} | {len(rows)} | {rescued} | {median(rows, 0)} | {median(rows, 1)} |")
+    if policy.config.goals.wrist_coupling:
+        print(f"\nGoals on the coupling's first branch (|pi/2 + shoulder_lift| + elbow >= pi, "
+              f"wrist_1 = -pi - shoulder_lift): {first_branch[0]}, reached {first_branch[1]}.")
     return 0
 
 
