@@ -90,11 +90,30 @@ def test_sparse_reward_is_one_or_the_energy_penalty() -> None:
     assert float(reward) == 1.0
 
 
-@pytest.mark.parametrize("reward", ["dense", "sparse"])
+def test_log_dense_penalty_is_scale_free_and_steeper_near_the_goal() -> None:
+    task = ReachTask(TaskConfig(dense_shape="log"))
+    reward, ok = task.compute_reward(pose7([0.03, 0, 0]), pose7([0, 0, 0]), 0.02)
+    assert not ok and float(reward) == pytest.approx(-0.5 * math.log(1 + 0.03 / 0.02))
+    closer, _ = task.compute_reward(pose7([0.021, 0, 0]), pose7([0, 0, 0]), 0.02)
+    linear = ReachTask()
+    lin_far, _ = linear.compute_reward(pose7([0.03, 0, 0]), pose7([0, 0, 0]), 0.02)
+    lin_closer, _ = linear.compute_reward(pose7([0.021, 0, 0]), pose7([0, 0, 0]), 0.02)
+    assert float(closer - reward) > 20 * float(lin_closer - lin_far)  # 3 -> 2.1 cm counts
+    same, _ = task.compute_reward(pose7([0.3, 0, 0]), pose7([0, 0, 0]), 0.2)
+    assert float(same) == pytest.approx(float(reward))  # the same at every scale
+    reward, ok = task.compute_reward(pose7([0.01, 0, 0]), pose7([0, 0, 0]), 0.02)
+    assert ok and float(reward) == 1.0
+    with pytest.raises(ValueError, match="dense_shape"):
+        ReachTask(TaskConfig(dense_shape="quadratic"))
+
+
+@pytest.mark.parametrize("reward", ["dense", "sparse", "dense-log"])
 @pytest.mark.parametrize("distance", ["geodesic", "euler"])
 def test_vectorized_reward_equals_the_per_step_reward(reward: str, distance: str) -> None:
     """Replay relabelling uses the batch path; rollouts the scalar one: they must agree."""
-    task = ReachTask(TaskConfig(reward=reward, orientation_distance=distance))
+    shape = "log" if reward == "dense-log" else "linear"
+    task = ReachTask(TaskConfig(reward=reward.split("-")[0], orientation_distance=distance,
+                                dense_shape=shape))
     rng = np.random.default_rng(1)
     n = 300
     achieved = np.concatenate([rng.uniform(-0.1, 0.1, (n, 3)), random_quats(rng, n)], 1)

@@ -28,6 +28,7 @@ ORIENTATION_DISTANCES = ("geodesic", "euler")
 ENCODINGS = ("rpy", "quat")
 STEP_SCALINGS = ("fixed", "goal_distance")
 GOAL_ERROR_UNITS = ("epsilon", "direction")
+DENSE_SHAPES = ("linear", "log")
 _LIMITS = POSITION_LIMITS.tolist()
 
 
@@ -37,6 +38,12 @@ class TaskConfig:
 
     reward: str = "dense"
     """'dense': 1 on success else -(w_p d_pos + w_o d_orient); 'sparse': 1 or sparse_penalty."""
+    dense_shape: str = "linear"
+    """Shape of the dense penalty. 'linear' (the paper): -(w_p d_pos + w_o d_orient).
+    'log': -(w_p ln(1 + d_pos / eps) + w_o ln(1 + d_orient / eps)), scale-free like the
+    'direction' features: going from 3 to 2 cm at eps = 2 cm is worth 0.11 instead of 0.005,
+    so the critic's action gradient near the goal is not lost in its approximation error.
+    A function of (achieved, desired, eps) only, so replay relabelling recomputes it."""
     position_weight: float = 0.5
     """Weight of the position distance in the dense reward (the paper's alpha)."""
     orientation_weight: float = 0.5
@@ -86,6 +93,9 @@ class TaskConfig:
         """Raise ValueError naming the first invalid field."""
         if self.reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got '{self.reward}'")
+        if self.dense_shape not in DENSE_SHAPES:
+            raise ValueError(f"dense_shape must be one of {DENSE_SHAPES}, "
+                             f"got '{self.dense_shape}'")
         if self.orientation_distance not in ORIENTATION_DISTANCES:
             raise ValueError(f"orientation_distance must be one of {ORIENTATION_DISTANCES}, "
                              f"got '{self.orientation_distance}'")
@@ -242,7 +252,10 @@ class ReachTask:
         d_pos, d_orient = self.distances(achieved, desired)
         eps = np.asarray(epsilon, dtype=np.float64)
         success = (d_pos <= eps) & (d_orient <= eps)
-        if self.config.reward == "dense":
+        if self.config.reward == "dense" and self.config.dense_shape == "log":
+            penalty = -(self.config.position_weight * np.log1p(d_pos / eps)
+                        + self.config.orientation_weight * np.log1p(d_orient / eps))
+        elif self.config.reward == "dense":
             penalty = -(self.config.position_weight * d_pos
                         + self.config.orientation_weight * d_orient)
         else:
