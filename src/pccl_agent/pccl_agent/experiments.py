@@ -147,6 +147,12 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                                                     "task.step_gain=0.25")),
     "precise-gain-0.25+log-reward": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                        "task.dense_shape=log")),
+    "precise-gain-0.25+log-reward+free-wrist": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "task.wrist_coupling=false")),
+    "precise-gain-0.25+log-reward+em-0.01": (
+        "dense", "pccl", (*_PRECISE_INPUTS, "curriculum.em=0.01", "task.step_gain=0.25",
+                          "task.dense_shape=log")),
     "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
