@@ -201,6 +201,7 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
     assert precise.task.step_scaling == "goal_distance"
     assert precise.task.goal_error_features and precise.task.goal_error_units == "direction"
     assert precise.task.step_gain == 0.25 and precise.curriculum.em == 0.02
+    assert precise.task.dense_shape == "log"
     assert precise.curriculum.e0 == 0.15  # the paper's dense start stays
     paper = train.resolve_config(train.build_parser().parse_args([]))
     assert paper.task.step_scaling == "fixed" and paper.curriculum.em == 0.05

@@ -39,17 +39,21 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "paper": {},
     "precise": {
         "task": {"step_scaling": "goal_distance", "step_gain": 0.25,
-                 "goal_error_features": True, "goal_error_units": "direction"},
+                 "goal_error_features": True, "goal_error_units": "direction",
+                 "dense_shape": "log"},
         "curriculum": {"em": 0.02},
     },
 }
 """Named starting points for ``train --preset``: 'paper' is the paper's recipe (the
 defaults); 'precise' is the best combination of the ablation table for fine reaching:
 fine-motion steps near the goal (gain 0.25: a lower gain leaves the policy's resting points
-closer to the goal; 1.5, 0.5 and 0.25 measured), scale-free goal-error inputs, and the
-curriculum tightening to 2 cm / 0.02 rad: the ablation row ``precise-gain-0.25``
-(docs/results/README.md, docs/benchmarks.md section 11). Epsilon relabelling is left out:
-it made the 1500-epoch run worse at 2 cm."""
+closer to the goal; 1.5, 0.5 and 0.25 measured), scale-free goal-error inputs, the
+log-distance dense penalty (steeper near the goal: 0.87-0.93 at 2 cm over the last third
+of three 1500-epoch seeds, against 0.55-0.87 with the paper's linear one) and the
+curriculum tightening to 2 cm / 0.02 rad: the ablation row
+``precise-gain-0.25+log-reward`` (docs/results/README.md, docs/benchmarks.md section 11).
+Left out, measured worse: epsilon relabelling, input normalization, e_m = 0.01 and a free
+wrist_1."""
 
 
 def preset_overrides(name: str) -> dict[str, dict[str, Any]]:

@@ -81,7 +81,7 @@ class Grid:
 _PRECISE_INPUTS = ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                    "task.goal_error_units=direction")
 _PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
-PRESET_ROWS = {"precise": "precise-gain-0.25"}
+PRESET_ROWS = {"precise": "precise-gain-0.25+log-reward"}
 """The ablation row each train preset was chosen from (a test keeps the two identical)."""
 
 ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
