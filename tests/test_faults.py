@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -122,3 +123,44 @@ def test_trainer_sigkilled_mid_epoch_resumes_from_the_last_complete_checkpoint(
                            capture_output=True, text=True, timeout=120)
     assert again.returncode == 0, again.stderr[-2000:]
     assert epochs_done(run_dir) == list(range(saved + 3))  # no duplicated or missing epoch
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_sigterm_stops_training_and_the_nodes_it_started(ros_domain: int,
+                                                         tmp_path: Path) -> None:
+    """`kill <train>` must not leave its sim and curriculum nodes answering on the domain."""
+    run_dir = tmp_path / "run"
+    train = subprocess.Popen(
+        [sys.executable, "-m", "pccl_agent.train", "--epochs", "200", "--e0", "0.4", "--em",
+         "0.2", "--decay-epochs", "4", "--episodes-per-epoch", "2", "--eval-every", "1000",
+         "--buffer-size", "20000", "--no-progress", "--run-dir", str(run_dir),
+         "--set", "train.checkpoint_every=1"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for_epochs(run_dir, 2, train, timeout_s=90)
+        train.send_signal(signal.SIGTERM)
+        _, err = train.communicate(timeout=60)
+    finally:
+        if train.poll() is None:
+            train.kill()
+            train.communicate()
+    assert train.returncode == 130, err[-3000:]
+    assert f"--resume {run_dir}" in err
+    pids = [int(pid) for pid in re.findall(r"started \w+ \(pid (\d+)\)", err)]
+    assert len(pids) == 2, err[-3000:]  # sim_node and curriculum_node
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] >= 1  # resumable
+
+
+def test_an_interrupt_during_a_checkpoint_write_waits_for_the_write(tmp_path: Path) -> None:
+    from pccl_agent.checkpoint import interrupts_deferred, save_checkpoint
+
+    written = False
+    with pytest.raises(KeyboardInterrupt), interrupts_deferred():
+        os.kill(os.getpid(), signal.SIGINT)  # held until the block ends
+        save_checkpoint(tmp_path / "c.pt", {"epoch": 7})
+        written = True
+    assert written and load_checkpoint(tmp_path / "c.pt")["epoch"] == 7

@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -35,6 +37,7 @@ from pccl_msgs_py.arm import ArmTimeoutError
 logger = logging.getLogger("pccl_agent.train")
 
 EXIT_CONFIG, EXIT_SILENT, EXIT_NODE_DIED = 2, 3, 4
+EXIT_INTERRUPTED = 130
 
 FLAG_FIELDS: dict[str, tuple[str, str]] = {
     "reward": ("task", "reward"),
@@ -64,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Precedence: defaults < paper defaults for the reward < --preset < --config < "
                "flags < --set."
                "\nExit codes: 0 done, 2 bad configuration, 3 a node went silent (resumable), "
-               "4 a node died.",
+               "4 a node died, 130 stopped by SIGINT/SIGTERM (resumable; the nodes it "
+               "started are stopped too).",
     )
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper",
                    help="starting recipe: paper (default: the paper's Table I and task) or "
@@ -176,10 +180,18 @@ def main(argv: list[str] | None = None) -> int:
 
     from pccl_agent.session import TrainingSession  # heavy imports after argument checks
 
+    # Python dies on SIGTERM without unwinding, which would orphan the sim and curriculum
+    # nodes this process started (still answering on the domain): make it an interrupt so
+    # the session's exit stops them, as Ctrl-C does.
+    _STOP_REQUESTED.clear()
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt) if in_main_thread else None
     try:
         with TrainingSession(config, run_dir, resume=bool(args.resume),
                              ros_args=ros_args) as session:
             result = session.run()
+    except KeyboardInterrupt:
+        return _interrupted(run_dir)
     except ArmTimeoutError as exc:
         print(f"train: {exc}\ntrain: stopped; continue with: train --resume {run_dir}",
               file=sys.stderr)
@@ -188,14 +200,34 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train: cannot resume: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     except RuntimeError as exc:
+        if _STOP_REQUESTED.is_set():  # the interrupt surfaced through rclpy's C++ code
+            return _interrupted(run_dir)
         if "exited with code" in str(exc):
             print(f"train: {exc}\ntrain: continue with: train --resume {run_dir}",
                   file=sys.stderr)
             return EXIT_NODE_DIED
         raise
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous_sigterm)
     (run_dir / "summary.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
     return 0
+
+
+_STOP_REQUESTED = threading.Event()
+"""Set by SIGTERM. Raised inside an rclpy callback, the KeyboardInterrupt reaches us as
+pybind11's RuntimeError ('Unable to convert call argument'); this flag tells the two apart."""
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    _STOP_REQUESTED.set()
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _interrupted(run_dir: Path) -> int:
+    print(f"train: interrupted; continue with: train --resume {run_dir}", file=sys.stderr)
+    return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

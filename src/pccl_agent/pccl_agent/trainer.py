@@ -17,7 +17,12 @@ from typing import Protocol
 
 import numpy as np
 
-from pccl_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from pccl_agent.checkpoint import (
+    CheckpointError,
+    interrupts_deferred,
+    load_checkpoint,
+    save_checkpoint,
+)
 from pccl_agent.config import ExperimentConfig
 from pccl_agent.ddpg import make_agent
 from pccl_agent.her import relabel, relabel_epsilon
@@ -208,7 +213,12 @@ class Trainer:
 
     # -- persistence -------------------------------------------------------------------
     def save(self) -> None:
-        """Atomic checkpoint of everything needed to continue exactly here."""
+        """Atomic checkpoint of everything needed to continue exactly here (an interrupt
+        waits until the checkpoint and the replay it goes with are both written)."""
+        with interrupts_deferred():
+            self._save()
+
+    def _save(self) -> None:
         save_checkpoint(self.run_dir / "checkpoint.pt", {
             "epoch": self.epoch,
             "env_steps": self.env_steps,
