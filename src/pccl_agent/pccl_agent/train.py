@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_NODE_DIED
         raise
     finally:
-        if in_main_thread:
+        if in_main_thread and previous_sigterm is not None:  # None: set outside Python
             signal.signal(signal.SIGTERM, previous_sigterm)
     (run_dir / "summary.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
