@@ -73,8 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper",
                    help="starting recipe: paper (default: the paper's Table I and task) or "
                         "precise (the ablation table's best for 2 cm / 0.02 rad: fine-motion "
-                        "steps near the goal, scale-free goal-error inputs, epsilon "
-                        "relabelling, e_m 0.02)")
+                        "steps near the goal at gain 0.25, scale-free goal-error inputs, the "
+                        "log-distance dense penalty, e_m 0.02; --print-config shows it all)")
     p.add_argument("--config", metavar="FILE.yaml",
                    help="YAML with sections train/task/ddpg/curriculum/goals")
     p.add_argument("--reward", choices=("dense", "sparse"), help="reward (default dense)")
