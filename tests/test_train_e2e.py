@@ -49,13 +49,17 @@ def test_ros_training_smoke_uses_the_curriculum_nodes_epsilon(ros_domain: int,
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("preset", ["paper", "precise"])  # precise: agent-side step scaling
+@pytest.mark.parametrize(("preset", "extra"), [
+    ("paper", []),
+    ("precise", []),  # agent-side step scaling
+    ("paper", ["--set", "train.random_start_fraction=0.5"]),  # positioning moves first
+], ids=["paper", "precise", "random-start"])
 def test_ros_and_inproc_transports_give_identical_transitions(ros_domain: int,
-                                                              tmp_path: Path,
-                                                              preset: str) -> None:
+                                                              tmp_path: Path, preset: str,
+                                                              extra: list[str]) -> None:
     common = ["--epochs", "2", "--eval-every", "2", "--eval-goals", "2", "--buffer-size",
               "5000", "--no-progress", "--set", "train.persist_replay=true", "--seed", "7",
-              "--preset", preset]
+              "--preset", preset, *extra]
     runs = {}
     for transport in ("ros", "inproc"):
         run_dir = tmp_path / transport

@@ -109,6 +109,11 @@ class TrainConfig:
     arm_recovery_timeout_s: float = 120.0
     """When the arm or curriculum goes silent mid-run: how long to wait for it to come back
     (the broken episode is dropped) before stopping with exit code 3; 0 = stop at once."""
+    random_start_fraction: float = 0.0
+    """Share of training episodes that start from a random reachable pose (drawn like a
+    goal) instead of the initial pose; the arm is driven there first in joint moves of at
+    most one step each, which are not transitions. Evaluation always starts at the initial
+    pose (the paper's). 0 = the paper's fixed start."""
     max_node_restarts: int = 3
     """ros transport with spawned nodes: restarts of a crashed sim/curriculum node."""
     spawn_nodes: bool = True
@@ -130,6 +135,9 @@ class TrainConfig:
         if self.arm_recovery_timeout_s < 0 or not math.isfinite(self.arm_recovery_timeout_s):
             raise ValueError(f"arm_recovery_timeout_s must be >= 0, got "
                              f"{self.arm_recovery_timeout_s}")
+        if not 0.0 <= self.random_start_fraction <= 1.0:  # also refuses NaN
+            raise ValueError(f"random_start_fraction must be in [0, 1], got "
+                             f"{self.random_start_fraction}")
         if self.max_node_restarts < 0:
             raise ValueError(f"max_node_restarts must be >= 0, got {self.max_node_restarts}")
         if self.seed < 0:

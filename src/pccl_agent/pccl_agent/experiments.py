@@ -153,6 +153,9 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-0.25+log-reward+em-0.01": (
         "dense", "pccl", (*_PRECISE_INPUTS, "curriculum.em=0.01", "task.step_gain=0.25",
                           "task.dense_shape=log")),
+    "precise-gain-0.25+log-reward+random-start-0.5": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.random_start_fraction=0.5")),
     "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),

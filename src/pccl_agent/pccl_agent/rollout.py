@@ -72,13 +72,35 @@ def reach_steps(task: ReachTask, act: Callable[[np.ndarray], np.ndarray], arm: A
         state, state_vec, tool7 = next_state, next_vec, achieved7
 
 
+def move_to_joints(arm: Arm, state: ArmState, target: np.ndarray, max_step: float
+                   ) -> ArmState:
+    """Drive ``arm`` from ``state`` to the joint angles ``target`` (6,) in straight joint
+    moves of at most ``max_step`` rad per joint; returns where it ended.
+
+    The number of moves is fixed up front (the largest gap over ``max_step``, rounded up),
+    so an arm that lags (the dynamic sim) cannot keep this looping: it starts wherever the
+    last move left it.
+    """
+    target = np.asarray(target, dtype=np.float64)
+    gap = float(np.max(np.abs(target - state.joint_positions)))
+    for _ in range(int(np.ceil(gap / max_step - 1e-9))):
+        state = arm.step(np.clip(target - state.joint_positions, -max_step, max_step))
+    return state
+
+
 def run_episode(task: ReachTask, agent: DDPG, arm: Arm, goal: Goal, epsilon: float,
-                explore: bool, rng: np.random.Generator | None, collect: bool
-                ) -> EpisodeResult:
-    """Reset, then step towards ``goal`` until success at ``epsilon`` or the horizon."""
+                explore: bool, rng: np.random.Generator | None, collect: bool,
+                start_joints: np.ndarray | None = None) -> EpisodeResult:
+    """Reset, then step towards ``goal`` until success at ``epsilon`` or the horizon.
+
+    With ``start_joints`` the arm is first driven there from the reset pose
+    (``move_to_joints``); those moves are not part of the episode.
+    """
     desired7 = np.concatenate([goal.position, goal.quat_xyzw])
     goal_vec = task.encode_pose(desired7)
     state = arm.reset()
+    if start_joints is not None:
+        state = move_to_joints(arm, state, start_joints, task.config.action_scale)
     rows: dict[str, list] = {k: [] for k in replay_fields(task)} if collect else {}
     success = False
     steps = 0

@@ -84,6 +84,7 @@ class RosArm:
         node.create_subscription(DiagnosticStatus, contract.ARM_STATUS_TOPIC, self._on_status,
                                  STATUS_QOS)
         self._reset_client = node.create_client(Trigger, contract.RESET_SERVICE)
+        self._command = increment_msg(np.zeros(contract.NUM_JOINTS), ns_to_stamp(0))  # reused
         self._joints: dict[int, np.ndarray] = {}
         self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._refused: dict[int, str] = {}
@@ -168,7 +169,10 @@ class RosArm:
         self._last_stamp_ns = stamp_ns
         self._joints.clear()
         self._poses.clear()
-        self._cmd_pub.publish(increment_msg(np.asarray(increment), ns_to_stamp(stamp_ns)))
+        command = self._command  # rclpy copies it into DDS at publish: safe to reuse
+        command.header.stamp = ns_to_stamp(stamp_ns)
+        command.position = [float(v) for v in increment]
+        self._cmd_pub.publish(command)
         answered = self.ros.spin_until(
             lambda: (stamp_ns in self._joints and stamp_ns in self._poses)
             or stamp_ns in self._refused, self.timeout_s)

@@ -67,7 +67,7 @@ class ScheduleEpsilon:
 def seeds_for(seed: int) -> dict[str, int]:
     """Independent child seeds of the master seed, one per random stream."""
     names = ("goals", "explore", "replay", "torch", "sim", "her",  # append only: keeps seeds
-             "epsilon_relabel")
+             "epsilon_relabel", "start")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
@@ -98,6 +98,8 @@ class Trainer:
         self.buffer = ReplayBuffer(config.train.buffer_size, fields, seed=seeds["replay"])
         self.her_rng = np.random.default_rng(seeds["her"])
         self.epsilon_rng = np.random.default_rng(seeds["epsilon_relabel"])
+        # Random start poses (train.random_start_fraction): drawn like goals, own stream.
+        self.start_sampler = GoalSampler(config.goals, kinematics, seed=seeds["start"])
         self.epoch = 0  # next epoch to run
         self.env_steps = 0
         self.wall_s = 0.0
@@ -108,8 +110,9 @@ class Trainer:
 
     # -- rollouts ----------------------------------------------------------------------
     def run_episode(self, goal: Goal, epsilon: float, explore: bool,
-                    collect: bool) -> EpisodeResult:
-        """One episode from the initial pose towards ``goal`` at precision ``epsilon``.
+                    collect: bool, start_joints: np.ndarray | None = None) -> EpisodeResult:
+        """One episode from the initial pose (or ``start_joints``) towards ``goal`` at
+        precision ``epsilon``.
 
         If the arm goes silent mid-episode, the episode is dropped (none of its transitions
         reach the replay buffer), the trainer waits up to ``arm_recovery_timeout_s`` for
@@ -119,7 +122,7 @@ class Trainer:
         for attempt in range(MAX_EPISODE_RETRIES + 1):
             try:
                 return run_episode(self.task, self.agent, self.arm, goal, epsilon, explore,
-                                   self.explore_rng, collect)
+                                   self.explore_rng, collect, start_joints)
             except ArmTimeoutError as exc:
                 if budget <= 0 or attempt == MAX_EPISODE_RETRIES:
                     raise
@@ -128,6 +131,14 @@ class Trainer:
                 self.arm_interruptions += 1
                 self.arm.wait_until_ready(budget)
         raise AssertionError("unreachable")
+
+    def _start_joints(self) -> np.ndarray | None:
+        """A random start pose for the next training episode, or None (the initial pose).
+        Draws nothing at fraction 0, so the paper's runs keep their random streams."""
+        fraction = self.config.train.random_start_fraction
+        if fraction <= 0.0 or self.start_sampler.rng.random() >= fraction:
+            return None
+        return self.start_sampler.sample().joint_positions
 
     def evaluate(self, epsilon: float | None = None) -> dict[str, float]:
         """Greedy policy on the fixed evaluation goals at ``epsilon`` (default e_m)."""
@@ -157,8 +168,9 @@ class Trainer:
         cfg = self.config.train
         successes = 0
         for _ in range(cfg.episodes_per_epoch):
-            result = self.run_episode(self.goal_sampler.sample(), epsilon, explore=True,
-                                      collect=True)
+            goal = self.goal_sampler.sample()
+            result = self.run_episode(goal, epsilon, explore=True, collect=True,
+                                      start_joints=self._start_joints())
             # The whole episode enters replay only once it is complete: an arm failure
             # mid-episode (an exception above) leaves no partial episode behind.
             steps = len(result.transitions["reward"])
@@ -230,7 +242,8 @@ class Trainer:
                     "explore": self.explore_rng.bit_generator.state,
                     "replay": self.buffer.rng.bit_generator.state,
                     "her": self.her_rng.bit_generator.state,
-                    "epsilon_relabel": self.epsilon_rng.bit_generator.state},
+                    "epsilon_relabel": self.epsilon_rng.bit_generator.state,
+                    "start": self.start_sampler.rng.bit_generator.state},
         })
         if self.config.train.persist_replay:
             save_checkpoint(self.run_dir / "replay.pt", self.buffer.state_dict())
@@ -246,6 +259,8 @@ class Trainer:
             self.her_rng.bit_generator.state = state["rng"]["her"]
         if "epsilon_relabel" in state["rng"]:
             self.epsilon_rng.bit_generator.state = state["rng"]["epsilon_relabel"]
+        if "start" in state["rng"]:
+            self.start_sampler.rng.bit_generator.state = state["rng"]["start"]
         self.epoch = int(state["epoch"])
         self.env_steps = int(state["env_steps"])
         self.wall_s = float(state["wall_s"])

@@ -106,8 +106,10 @@ def order_by_name(names: list[str] | tuple[str, ...], values: list[float] | np.n
     Raises ContractError on a length mismatch, an unknown, missing or duplicate name, or a
     non-finite value. Extra joints are refused too: a command must name exactly six.
     """
-    names = list(names)
     values = np.asarray(values, dtype=np.float64).reshape(-1)
+    if tuple(names) == JOINT_NAMES and len(values) == NUM_JOINTS:  # every answer of our nodes
+        return validate_joint_vector(values.copy(), what)
+    names = list(names)
     if len(names) != len(values):
         raise ContractError(f"{what}: {len(names)} names but {len(values)} values")
     if len(set(names)) != len(names):

@@ -102,12 +102,13 @@ def pose_from_msg(msg: PoseStamped, expected_frame: str = BASE_FRAME,
             f"transform the pose into '{expected_frame}' before sending it"
         )
     p, o = msg.pose.position, msg.pose.orientation
-    position = np.array([p.x, p.y, p.z], dtype=np.float64)
-    quat = np.array([o.x, o.y, o.z, o.w], dtype=np.float64)
-    if not (np.all(np.isfinite(position)) and np.all(np.isfinite(quat))):
+    values = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)  # plain floats: this runs every step
+    position = np.array(values[:3], dtype=np.float64)
+    quat = np.array(values[3:], dtype=np.float64)
+    if not all(map(math.isfinite, values)):
         raise ContractError(f"{what}: non-finite values in position {position} or "
                             f"orientation {quat}")
-    norm = float(np.linalg.norm(quat))
+    norm = math.sqrt(values[3] ** 2 + values[4] ** 2 + values[5] ** 2 + values[6] ** 2)
     if not math.isclose(norm, 1.0, abs_tol=QUAT_NORM_TOLERANCE):
         raise ContractError(f"{what}: orientation quaternion has norm {norm:.6f}, not 1")
     if abs(norm - 1.0) > 1e-12:  # leave an exactly-unit quaternion bit-identical
