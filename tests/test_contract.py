@@ -56,6 +56,9 @@ def test_order_by_name_identity_and_reverse() -> None:
     values = np.arange(6.0)
     np.testing.assert_array_equal(order_by_name(JOINT_NAMES, values), values)
     np.testing.assert_array_equal(order_by_name(JOINT_NAMES[::-1], values), values[::-1])
+    ordered = order_by_name(list(JOINT_NAMES), values)  # the answers' own order: a copy
+    ordered[0] = 99.0
+    assert values[0] == 0.0
 
 
 @settings(max_examples=100, deadline=None)
