@@ -153,6 +153,12 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-0.25+log-reward+em-0.01": (
         "dense", "pccl", (*_PRECISE_INPUTS, "curriculum.em=0.01", "task.step_gain=0.25",
                           "task.dense_shape=log")),
+    # The paper's question (does the curriculum speed learning up?) asked of a recipe that
+    # learns: the same rows at the fixed final precision from the first epoch.
+    "precise-gain-0.25+log-reward+no-curriculum": (
+        "dense", "none", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log")),
+    "sparse-precise-gain-0.25+no-curriculum": (
+        "sparse", "none", (*_PRECISE_BASE, "task.step_gain=0.25")),
     "precise-gain-0.25+log-reward+random-start-0.5": (
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           "train.random_start_fraction=0.5")),
