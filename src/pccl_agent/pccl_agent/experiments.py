@@ -169,6 +169,9 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
     "sparse-precise-gain-0.25": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25")),
+    "sparse-precise-gain-0.25+random-start-0.5": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
+                           "train.random_start_fraction=0.5")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
