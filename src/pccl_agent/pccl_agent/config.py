@@ -113,7 +113,8 @@ class TrainConfig:
     """Share of training episodes that start from a random reachable pose (drawn like a
     goal) instead of the initial pose; the arm is driven there first in joint moves of at
     most one step each, which are not transitions. Evaluation always starts at the initial
-    pose (the paper's). 0 = the paper's fixed start."""
+    pose (the paper's). 0 = the paper's fixed start. The moves are straight joint-space
+    lines that do not avoid the table: meant for simulated arms."""
     max_node_restarts: int = 3
     """ros transport with spawned nodes: restarts of a crashed sim/curriculum node."""
     spawn_nodes: bool = True
