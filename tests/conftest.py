@@ -15,6 +15,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# Property tests draw the same examples on every run ("ci", the default), so a landing is
+# never blocked by an input a previous run did not try; HYPOTHESIS_PROFILE=explore draws
+# new ones (how the gamma = 0 gap of DDPGConfig.validate was found).
+settings.register_profile("ci", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 # Offscreen rendering (the Fig. 1 render) without a display: MuJoCo picks its GL backend
 # when it is first imported, so this has to happen before any test module imports it.

@@ -55,6 +55,7 @@ def test_config_defaults_are_table_one() -> None:
     [
         ("gamma", 1.5),
         ("gamma", float("nan")),
+        ("gamma", 0.0),
         ("tau", 0.0),
         ("actor_lr", -1e-4),
         ("critic_lr", 0.0),

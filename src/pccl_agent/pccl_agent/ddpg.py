@@ -95,7 +95,7 @@ class DDPGConfig:
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
         checks: list[tuple[str, bool, str]] = [
-            ("gamma", 0.0 <= self.gamma <= 1.0, "must be in [0, 1]"),
+            ("gamma", 0.0 < self.gamma <= 1.0, "must be in (0, 1]"),  # 0: no future at all
             ("tau", 0.0 < self.tau <= 1.0, "must be in (0, 1]"),
             ("actor_lr", self.actor_lr > 0.0, "must be > 0"),
             ("critic_lr", self.critic_lr > 0.0, "must be > 0"),
