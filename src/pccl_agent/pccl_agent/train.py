@@ -31,6 +31,7 @@ from pccl_agent.config import (
     paper_defaults_for,
     preset_overrides,
 )
+from pccl_agent.run_lock import RunFolderBusyError, RunFolderLock
 from pccl_curriculum.schedules import KINDS
 from pccl_msgs_py.arm import ArmTimeoutError
 
@@ -176,6 +177,16 @@ def main(argv: list[str] | None = None) -> int:
         print(yaml.safe_dump(config.to_dict(), sort_keys=False))
         return 0
     run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        with RunFolderLock(run_dir):  # before anything in the folder is written
+            return _train(config, run_dir, bool(args.resume), ros_args)
+    except RunFolderBusyError as exc:
+        print(f"train: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
+
+
+def _train(config: ExperimentConfig, run_dir: Path, resume: bool, ros_args: list[str]) -> int:
+    """Run the session in ``run_dir`` (locked by the caller); returns the exit code."""
     (run_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
 
     from pccl_agent.session import TrainingSession  # heavy imports after argument checks
@@ -187,8 +198,7 @@ def main(argv: list[str] | None = None) -> int:
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous_sigterm = signal.signal(signal.SIGTERM, _interrupt) if in_main_thread else None
     try:
-        with TrainingSession(config, run_dir, resume=bool(args.resume),
-                             ros_args=ros_args) as session:
+        with TrainingSession(config, run_dir, resume=resume, ros_args=ros_args) as session:
             result = session.run()
     except KeyboardInterrupt:
         return _interrupted(run_dir)
