@@ -115,6 +115,12 @@ class TrainConfig:
     most one step each, which are not transitions. Evaluation always starts at the initial
     pose (the paper's). 0 = the paper's fixed start. The moves are straight joint-space
     lines that do not avoid the table: meant for simulated arms."""
+    retry_failed_goal_fraction: float = 0.0
+    """Share of training episodes that retry a goal an earlier training episode failed
+    instead of drawing a fresh one: a retried goal leaves the list and goes back in if it
+    fails again; the newest RETRY_CAPACITY (1000) failures are kept. Aims the experience at
+    the goals the policy cannot reach yet (measured: the coupling's first-branch goals).
+    Evaluation goals are never retried. 0 = the paper's fresh goals."""
     max_node_restarts: int = 3
     """ros transport with spawned nodes: restarts of a crashed sim/curriculum node."""
     spawn_nodes: bool = True
@@ -136,6 +142,9 @@ class TrainConfig:
         if self.arm_recovery_timeout_s < 0 or not math.isfinite(self.arm_recovery_timeout_s):
             raise ValueError(f"arm_recovery_timeout_s must be >= 0, got "
                              f"{self.arm_recovery_timeout_s}")
+        if not 0.0 <= self.retry_failed_goal_fraction <= 1.0:  # also refuses NaN
+            raise ValueError(f"retry_failed_goal_fraction must be in [0, 1], got "
+                             f"{self.retry_failed_goal_fraction}")
         if not 0.0 <= self.random_start_fraction <= 1.0:  # also refuses NaN
             raise ValueError(f"random_start_fraction must be in [0, 1], got "
                              f"{self.random_start_fraction}")

@@ -162,6 +162,10 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-0.25+log-reward+random-start-0.5": (
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           "train.random_start_fraction=0.5")),
+    "precise-gain-0.25+log-reward+random-start-0.5+retry-0.3": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.random_start_fraction=0.5",
+                          "train.retry_failed_goal_fraction=0.3")),
     "precise-gain-0.25+log-reward+wrist-full": (
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           "task.wrist_catch_up=full")),

@@ -40,6 +40,8 @@ METRIC_COLUMNS = ("epoch", "epsilon", "train_success", "eval_success", "env_step
                   "episodes", "critic_loss", "actor_loss", "q_mean", "eval_pos_err",
                   "eval_orient_err")
 MAX_EPISODE_RETRIES = 3
+RETRY_CAPACITY = 1000
+"""Failed training goals kept for train.retry_failed_goal_fraction (newest first kept)."""
 """Consecutive silent-arm failures of one episode before the run stops (exit code 3)."""
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluation goals come from seed + this, so they never overlap the training goals' stream."""
@@ -67,7 +69,7 @@ class ScheduleEpsilon:
 def seeds_for(seed: int) -> dict[str, int]:
     """Independent child seeds of the master seed, one per random stream."""
     names = ("goals", "explore", "replay", "torch", "sim", "her",  # append only: keeps seeds
-             "epsilon_relabel", "start")
+             "epsilon_relabel", "start", "retry")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
@@ -100,6 +102,9 @@ class Trainer:
         self.epsilon_rng = np.random.default_rng(seeds["epsilon_relabel"])
         # Random start poses (train.random_start_fraction): drawn like goals, own stream.
         self.start_sampler = GoalSampler(config.goals, kinematics, seed=seeds["start"])
+        # Failed training goals to retry (train.retry_failed_goal_fraction), oldest first.
+        self.retry_rng = np.random.default_rng(seeds["retry"])
+        self.failed_goals: list[Goal] = []
         self.epoch = 0  # next epoch to run
         self.env_steps = 0
         self.wall_s = 0.0
@@ -131,6 +136,19 @@ class Trainer:
                 self.arm_interruptions += 1
                 self.arm.wait_until_ready(budget)
         raise AssertionError("unreachable")
+
+    def _training_goal(self) -> Goal:
+        """A failed goal to retry (train.retry_failed_goal_fraction) or a fresh one.
+        Draws nothing at fraction 0, so the paper's runs keep their random streams."""
+        fraction = self.config.train.retry_failed_goal_fraction
+        if fraction > 0.0 and self.retry_rng.random() < fraction and self.failed_goals:
+            return self.failed_goals.pop(int(self.retry_rng.integers(len(self.failed_goals))))
+        return self.goal_sampler.sample()
+
+    def _remember_failure(self, goal: Goal, success: bool) -> None:
+        if self.config.train.retry_failed_goal_fraction > 0.0 and not success:
+            self.failed_goals.append(goal)
+            del self.failed_goals[:-RETRY_CAPACITY]
 
     def _start_joints(self) -> np.ndarray | None:
         """A random start pose for the next training episode, or None (the initial pose).
@@ -168,9 +186,10 @@ class Trainer:
         cfg = self.config.train
         successes = 0
         for _ in range(cfg.episodes_per_epoch):
-            goal = self.goal_sampler.sample()
+            goal = self._training_goal()
             result = self.run_episode(goal, epsilon, explore=True, collect=True,
                                       start_joints=self._start_joints())
+            self._remember_failure(goal, result.success)
             # The whole episode enters replay only once it is complete: an arm failure
             # mid-episode (an exception above) leaves no partial episode behind.
             steps = len(result.transitions["reward"])
@@ -243,7 +262,11 @@ class Trainer:
                     "replay": self.buffer.rng.bit_generator.state,
                     "her": self.her_rng.bit_generator.state,
                     "epsilon_relabel": self.epsilon_rng.bit_generator.state,
-                    "start": self.start_sampler.rng.bit_generator.state},
+                    "start": self.start_sampler.rng.bit_generator.state,
+                    "retry": self.retry_rng.bit_generator.state},
+            # plain lists: checkpoints load with torch.load(weights_only=True)
+            "failed_goals": [[*g.joint_positions.tolist(), *g.position.tolist(),
+                              *g.quat_xyzw.tolist()] for g in self.failed_goals],
         })
         if self.config.train.persist_replay:
             save_checkpoint(self.run_dir / "replay.pt", self.buffer.state_dict())
@@ -261,6 +284,10 @@ class Trainer:
             self.epsilon_rng.bit_generator.state = state["rng"]["epsilon_relabel"]
         if "start" in state["rng"]:
             self.start_sampler.rng.bit_generator.state = state["rng"]["start"]
+        if "retry" in state["rng"]:
+            self.retry_rng.bit_generator.state = state["rng"]["retry"]
+        self.failed_goals = [Goal(np.array(row[:6]), np.array(row[6:9]), np.array(row[9:13]))
+                             for row in state.get("failed_goals", [])]
         self.epoch = int(state["epoch"])
         self.env_steps = int(state["env_steps"])
         self.wall_s = float(state["wall_s"])
