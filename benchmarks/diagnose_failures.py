@@ -19,7 +19,9 @@ can have a residual error no coupled motion removes), which no amount of fine co
 
 Prints a markdown table: counts, how many of them local descent rescues, and the median
 final position and orientation error; with the coupling, also how many goals lie on its
-first (discontinuous) branch and how many of those were reached. This is how
+first (discontinuous) branch and how many of those were reached, and how many failed
+reaches chattered across the branch boundary (crossed it twice or more) with how far
+wrist_1 lagged its coupled angle. This is how
 docs/benchmarks.md section 11 found that failures of the step-scaled policies are resting
 points 2-5 cm off the goal rather than slow convergence.
 
@@ -74,6 +76,23 @@ def descent_reaches(kinematics, task, joints: np.ndarray, desired7: np.ndarray,
     return bool(d_pos <= epsilon and d_orient <= epsilon)
 
 
+def on_first_branch(joints: np.ndarray) -> np.ndarray:
+    """(n,) bool: joint vectors (n, 6) where the paper's coupling takes its first branch."""
+    return np.abs(np.pi / 2 + joints[:, 1]) + joints[:, 2] >= np.pi
+
+
+def branch_crossings(joints: np.ndarray) -> int:
+    """How often a joint path (n, 6) crosses the coupling's branch boundary."""
+    return int(np.count_nonzero(np.diff(on_first_branch(joints).astype(np.int8))))
+
+
+def wrist_lag(joints: np.ndarray) -> np.ndarray:
+    """(n,) rad: how far wrist_1 is from the coupled angle of each joint vector (n, 6)."""
+    from pccl_sim_bridge.goal_sampler import paper_wrist_1
+
+    return np.abs(joints[:, 3] - paper_wrist_1(joints[:, 1], joints[:, 2]))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -108,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     sampler = GoalSampler(policy.config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
     arm = InProcessArm(SimConfig(mode="kinematic"), kinematics)
     succeeded, resting, at_limit, moving = 0, [], [], []
+    chatter, lags = [], []  # per failed reach: boundary crossings, largest wrist_1 lag
     first_branch = [0, 0]  # goals on the coupling's first branch: drawn, reached
     for _ in range(args.episodes):
         goal = sampler.sample()
@@ -122,6 +142,10 @@ def main(argv: list[str] | None = None) -> int:
         if records[-1].success:
             succeeded += 1
             continue
+        if policy.config.task.wrist_coupling:
+            path = np.array([r.next_state.joint_positions for r in records])
+            chatter.append(branch_crossings(path))
+            lags.append(float(wrist_lag(path).max()))
         joints = np.array([r.next_state.joint_positions for r in records[-args.window:]])
         errors = tuple(float(d) for d in task.distances(records[-1].achieved7, desired7))
         motion = float(np.abs(joints - joints[-1]).max()) if len(joints) > 1 else np.inf
@@ -151,6 +175,13 @@ def main(argv: list[str] | None = None) -> int:
     if policy.config.goals.wrist_coupling:
         print(f"\nGoals on the coupling's first branch (|pi/2 + shoulder_lift| + elbow >= pi, "
               f"wrist_1 = -pi - shoulder_lift): {first_branch[0]}, reached {first_branch[1]}.")
+    if chatter:
+        chattered = [lag for n, lag in zip(chatter, lags, strict=True) if n >= 2]
+        print(f"Failed reaches that crossed the branch boundary twice or more (chatter): "
+              f"{len(chattered)} of {len(chatter)}; largest wrist_1 lag behind its coupled "
+              f"angle, median over those: "
+              f"{statistics.median(chattered) if chattered else float('nan'):.2f} rad "
+              f"(over all failed reaches: {statistics.median(lags):.2f} rad).")
     return 0
 
 

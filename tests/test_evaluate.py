@@ -300,3 +300,26 @@ def test_failure_diagnosis_descent_tells_a_near_miss_from_an_unreachable_goal() 
         task = ReachTask(TaskConfig(wrist_coupling=coupled))
         assert module.descent_reaches(kinematics, task, near, desired7, 0.01)
         assert not module.descent_reaches(kinematics, task, near, far7, 0.01)
+
+
+def test_failure_diagnosis_counts_branch_crossings_and_wrist_lag() -> None:
+    """A path that steps the elbow across the first-branch boundary and back crosses it
+    twice; a wrist on its coupled angle lags by 0, one 0.3 rad off by 0.3."""
+    import importlib.util
+
+    from pccl_sim_bridge.goal_sampler import couple_wrist
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
+    spec = importlib.util.spec_from_file_location("diagnose_failures", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    lift = -0.8
+    boundary = np.pi - abs(np.pi / 2 + lift)  # the elbow angle where the branch flips
+    joints = couple_wrist(np.array([[0.0, lift, e, 0.0, 0.0, 0.0]
+                                    for e in (boundary - 0.1, boundary + 0.1,
+                                              boundary - 0.1, boundary - 0.2)]))
+    assert module.on_first_branch(joints).tolist() == [False, True, False, False]
+    assert module.branch_crossings(joints) == 2
+    np.testing.assert_allclose(module.wrist_lag(joints), 0.0, atol=1e-12)
+    joints[2, 3] += 0.3
+    assert module.wrist_lag(joints)[2] == pytest.approx(0.3)
