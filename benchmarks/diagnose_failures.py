@@ -177,11 +177,11 @@ def main(argv: list[str] | None = None) -> int:
               f"wrist_1 = -pi - shoulder_lift): {first_branch[0]}, reached {first_branch[1]}.")
     if chatter:
         chattered = [lag for n, lag in zip(chatter, lags, strict=True) if n >= 2]
+        over_those = f"{statistics.median(chattered):.2f} rad" if chattered else "-"
         print(f"Failed reaches that crossed the branch boundary twice or more (chatter): "
               f"{len(chattered)} of {len(chatter)}; largest wrist_1 lag behind its coupled "
-              f"angle, median over those: "
-              f"{statistics.median(chattered) if chattered else float('nan'):.2f} rad "
-              f"(over all failed reaches: {statistics.median(lags):.2f} rad).")
+              f"angle, median over those: {over_those} (over all failed reaches: "
+              f"{statistics.median(lags):.2f} rad).")
     return 0
 
 
