@@ -51,6 +51,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.task",
     "pccl_agent.config",
     "pccl_agent.checkpoint",
+    "pccl_agent.run_lock",
     "pccl_agent.trainer",
     "pccl_agent.her",
     "pccl_agent.td3",

@@ -264,7 +264,11 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
         paper = [fmt_duration(PAPER_TABLE_II_S[(r, method)]) for r in ("dense", "sparse")]
         lines.append(f"| {METHOD_LABEL[method]} | {here[0]} | {here[1]} | {paper[0]} | "
                      f"{paper[1]} |")
-    lines += ["", "### Table III: success of the final policies at e_m (100 fresh goals)", "",
+    lines += ["", "Each run's own wall time, with whatever else shared the 2 cores then (up to "
+              "five trainings and test sessions): it moves by up to ~2x with that load, so it "
+              "ranks methods only as far as docs/benchmarks.md's idle-machine figures agree; "
+              "env steps (Fig. 3) do not depend on the load.",
+              "", "### Table III: success of the final policies at e_m (100 fresh goals)", "",
               "| method | dense sim | dense stand-in | sparse sim | sparse stand-in | "
               "paper dense sim / real | paper sparse sim / real |",
               "|---|---|---|---|---|---|---|"]
