@@ -8,10 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pccl_agent.config import ExperimentConfig, TrainConfig
+from pccl_agent.config import TrainConfig
 from pccl_agent.rollout import move_to_joints
-from pccl_agent.session import sim_config_for
-from pccl_agent.trainer import ScheduleEpsilon, Trainer
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import PAPER_INITIAL_POSE, POSITION_LIMITS
 from pccl_sim_bridge.inproc_arm import InProcessArm
@@ -34,21 +32,6 @@ class RecordingArm:
     def step(self, increment: np.ndarray) -> ArmState:
         self.increments.append(np.array(increment))
         return self.arm.step(self.lag * np.asarray(increment))
-
-
-def small_config(tmp_path: Path, fraction: float) -> ExperimentConfig:
-    cfg = ExperimentConfig()
-    cfg.train = TrainConfig(epochs=2, eval_every=2, eval_goals=2, buffer_size=5000,
-                            transport="inproc", run_dir=str(tmp_path), progress=False,
-                            tensorboard=False, random_start_fraction=fraction)
-    cfg.ddpg.updates_per_epoch = 2
-    return cfg.validate()
-
-
-def make_trainer(tmp_path: Path, fraction: float) -> Trainer:
-    cfg = small_config(tmp_path, fraction)
-    return Trainer(cfg, InProcessArm(sim_config_for(cfg)), ScheduleEpsilon(cfg.curriculum),
-                   tmp_path)
 
 
 def test_move_to_joints_reaches_the_target_in_few_moves_within_the_step_limit() -> None:
@@ -78,8 +61,9 @@ def test_move_to_joints_at_the_target_sends_nothing() -> None:
     assert arm.increments == []
 
 
-def test_random_starts_begin_episodes_at_sampled_reachable_poses(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=1.0)
+def test_random_starts_begin_episodes_at_sampled_reachable_poses(tmp_path: Path,
+                                                                 small_trainer) -> None:
+    trainer = small_trainer(tmp_path, random_start_fraction=1.0)
     starts = [trainer._start_joints() for _ in range(20)]
     assert all(s is not None for s in starts)
     starts_arr = np.array(starts)
@@ -92,14 +76,15 @@ def test_random_starts_begin_episodes_at_sampled_reachable_poses(tmp_path: Path)
     np.testing.assert_allclose(first_joints, starts[0], atol=1e-9)  # kinematic arm: exact
 
 
-def test_a_fraction_between_zero_and_one_mixes_start_poses(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=0.5)
+def test_a_fraction_between_zero_and_one_mixes_start_poses(tmp_path: Path, small_trainer) -> None:
+    trainer = small_trainer(tmp_path, random_start_fraction=0.5)
     drawn = [trainer._start_joints() is not None for _ in range(400)]
     assert 0.4 < np.mean(drawn) < 0.6
 
 
-def test_fraction_zero_keeps_the_papers_start_and_draws_nothing(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=0.0)
+def test_fraction_zero_keeps_the_papers_start_and_draws_nothing(tmp_path: Path,
+                                                                small_trainer) -> None:
+    trainer = small_trainer(tmp_path, random_start_fraction=0.0)
     before = trainer.start_sampler.rng.bit_generator.state
     assert all(trainer._start_joints() is None for _ in range(10))
     assert trainer.start_sampler.rng.bit_generator.state == before
@@ -109,10 +94,11 @@ def test_fraction_zero_keeps_the_papers_start_and_draws_nothing(tmp_path: Path) 
     np.testing.assert_allclose(first_joints, PAPER_INITIAL_POSE, atol=1e-9)
 
 
-def test_evaluation_always_starts_at_the_initial_pose(tmp_path: Path, monkeypatch) -> None:
+def test_evaluation_always_starts_at_the_initial_pose(tmp_path: Path, monkeypatch,
+                                                      small_trainer) -> None:
     import pccl_agent.rollout as rollout
 
-    trainer = make_trainer(tmp_path, fraction=1.0)
+    trainer = small_trainer(tmp_path, random_start_fraction=1.0)
     moves: list[np.ndarray] = []
     real_move = rollout.move_to_joints
 
@@ -127,12 +113,12 @@ def test_evaluation_always_starts_at_the_initial_pose(tmp_path: Path, monkeypatc
     assert len(moves) == trainer.config.train.episodes_per_epoch
 
 
-def test_random_start_stream_survives_a_checkpoint(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=0.5)
+def test_random_start_stream_survives_a_checkpoint(tmp_path: Path, small_trainer) -> None:
+    trainer = small_trainer(tmp_path, random_start_fraction=0.5)
     trainer._start_joints()
     trainer.save()
     expected = [trainer._start_joints() for _ in range(5)]
-    restored = make_trainer(tmp_path, fraction=0.5)
+    restored = small_trainer(tmp_path, random_start_fraction=0.5)
     restored.restore()
     again = [restored._start_joints() for _ in range(5)]
     for a, b in zip(expected, again, strict=True):

@@ -7,21 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pccl_agent.config import ExperimentConfig, TrainConfig
-from pccl_agent.session import sim_config_for
-from pccl_agent.trainer import RETRY_CAPACITY, ScheduleEpsilon, Trainer
-from pccl_sim_bridge.inproc_arm import InProcessArm
-
-
-def make_trainer(tmp_path: Path, fraction: float) -> Trainer:
-    cfg = ExperimentConfig()
-    cfg.train = TrainConfig(epochs=2, eval_every=2, eval_goals=2, buffer_size=5000,
-                            transport="inproc", run_dir=str(tmp_path), progress=False,
-                            tensorboard=False, retry_failed_goal_fraction=fraction)
-    cfg.ddpg.updates_per_epoch = 2
-    cfg.validate()
-    return Trainer(cfg, InProcessArm(sim_config_for(cfg)), ScheduleEpsilon(cfg.curriculum),
-                   tmp_path)
+from pccl_agent.config import TrainConfig
+from pccl_agent.trainer import RETRY_CAPACITY
 
 
 def same_goal(a, b) -> bool:
@@ -29,8 +16,8 @@ def same_goal(a, b) -> bool:
                 and np.array_equal(a.position, b.position))
 
 
-def test_a_failed_goal_is_retried_and_leaves_the_list(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=1.0)
+def test_a_failed_goal_is_retried_and_leaves_the_list(tmp_path: Path, small_trainer) -> None:
+    trainer = small_trainer(tmp_path, retry_failed_goal_fraction=1.0)
     first = trainer._training_goal()  # nothing failed yet: a fresh goal
     trainer._remember_failure(first, success=False)
     assert len(trainer.failed_goals) == 1
@@ -40,8 +27,8 @@ def test_a_failed_goal_is_retried_and_leaves_the_list(tmp_path: Path) -> None:
     assert trainer.failed_goals == []
 
 
-def test_an_untrained_policy_retries_the_goals_it_failed(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=0.5)
+def test_an_untrained_policy_retries_the_goals_it_failed(tmp_path: Path, small_trainer) -> None:
+    trainer = small_trainer(tmp_path, retry_failed_goal_fraction=0.5)
     trainer.train_epoch(0)  # at e_0 = 0.15 an untrained policy fails most of its goals
     failed = list(trainer.failed_goals)
     assert failed
@@ -53,8 +40,8 @@ def test_an_untrained_policy_retries_the_goals_it_failed(tmp_path: Path) -> None
     assert retries == len(failed) and len(drawn) - retries > 100  # the rest: fresh goals
 
 
-def test_the_list_keeps_the_newest_failures(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=0.5)
+def test_the_list_keeps_the_newest_failures(tmp_path: Path, small_trainer) -> None:
+    trainer = small_trainer(tmp_path, retry_failed_goal_fraction=0.5)
     goals = [trainer.goal_sampler.sample() for _ in range(RETRY_CAPACITY + 5)]
     for goal in goals:
         trainer._remember_failure(goal, success=False)
@@ -63,9 +50,10 @@ def test_the_list_keeps_the_newest_failures(tmp_path: Path) -> None:
     assert same_goal(trainer.failed_goals[-1], goals[-1])
 
 
-def test_fraction_zero_draws_fresh_goals_only_and_remembers_nothing(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=0.0)
-    reference = make_trainer(tmp_path / "ref", fraction=0.0).goal_sampler
+def test_fraction_zero_draws_fresh_goals_only_and_remembers_nothing(tmp_path: Path,
+                                                                    small_trainer) -> None:
+    trainer = small_trainer(tmp_path, retry_failed_goal_fraction=0.0)
+    reference = small_trainer(tmp_path / "ref", retry_failed_goal_fraction=0.0).goal_sampler
     before = trainer.retry_rng.bit_generator.state
     for _ in range(5):
         goal = trainer._training_goal()
@@ -75,13 +63,13 @@ def test_fraction_zero_draws_fresh_goals_only_and_remembers_nothing(tmp_path: Pa
     assert trainer.retry_rng.bit_generator.state == before
 
 
-def test_failed_goals_and_their_stream_survive_a_checkpoint(tmp_path: Path) -> None:
-    trainer = make_trainer(tmp_path, fraction=0.7)
+def test_failed_goals_and_their_stream_survive_a_checkpoint(tmp_path: Path, small_trainer) -> None:
+    trainer = small_trainer(tmp_path, retry_failed_goal_fraction=0.7)
     for _ in range(4):
         trainer._remember_failure(trainer.goal_sampler.sample(), success=False)
     trainer.save()
     expected = [trainer._training_goal() for _ in range(6)]
-    restored = make_trainer(tmp_path, fraction=0.7)
+    restored = small_trainer(tmp_path, retry_failed_goal_fraction=0.7)
     restored.restore()
     assert len(restored.failed_goals) == 4
     again = [restored._training_goal() for _ in range(6)]
