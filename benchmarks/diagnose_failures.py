@@ -76,14 +76,12 @@ def descent_reaches(kinematics, task, joints: np.ndarray, desired7: np.ndarray,
     return bool(d_pos <= epsilon and d_orient <= epsilon)
 
 
-def on_first_branch(joints: np.ndarray) -> np.ndarray:
-    """(n,) bool: joint vectors (n, 6) where the paper's coupling takes its first branch."""
-    return np.abs(np.pi / 2 + joints[:, 1]) + joints[:, 2] >= np.pi
-
-
 def branch_crossings(joints: np.ndarray) -> int:
     """How often a joint path (n, 6) crosses the coupling's branch boundary."""
-    return int(np.count_nonzero(np.diff(on_first_branch(joints).astype(np.int8))))
+    from pccl_sim_bridge.goal_sampler import on_first_branch
+
+    sides = np.atleast_1d(on_first_branch(joints)).astype(np.int8)
+    return int(np.count_nonzero(np.diff(sides)))
 
 
 def wrist_lag(joints: np.ndarray) -> np.ndarray:
@@ -116,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     from pccl_agent.rollout import reach_steps
     from pccl_agent.trainer import EVAL_SEED_OFFSET
     from pccl_msgs_py.contract import POSITION_LIMITS
-    from pccl_sim_bridge.goal_sampler import GoalSampler
+    from pccl_sim_bridge.goal_sampler import GoalSampler, on_first_branch
     from pccl_sim_bridge.inproc_arm import InProcessArm
     from pccl_sim_bridge.kinematics import UR5eKinematics
     from pccl_sim_bridge.simulator import SimConfig
@@ -135,8 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         records = list(reach_steps(task, lambda obs: policy.agent.act(obs, explore=False), arm,
                                    arm.reset(), desired7, args.epsilon,
                                    task.config.max_steps))
-        lift, elbow = goal.joint_positions[1:3]
-        if policy.config.goals.wrist_coupling and abs(np.pi / 2 + lift) + elbow >= np.pi:
+        if policy.config.goals.wrist_coupling and on_first_branch(goal.joint_positions):
             first_branch[0] += 1
             first_branch[1] += int(records[-1].success)
         if records[-1].success:

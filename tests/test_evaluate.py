@@ -307,7 +307,7 @@ def test_failure_diagnosis_counts_branch_crossings_and_wrist_lag() -> None:
     twice; a wrist on its coupled angle lags by 0, one 0.3 rad off by 0.3."""
     import importlib.util
 
-    from pccl_sim_bridge.goal_sampler import couple_wrist
+    from pccl_sim_bridge.goal_sampler import couple_wrist, on_first_branch
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
     spec = importlib.util.spec_from_file_location("diagnose_failures", path)
@@ -318,7 +318,7 @@ def test_failure_diagnosis_counts_branch_crossings_and_wrist_lag() -> None:
     joints = couple_wrist(np.array([[0.0, lift, e, 0.0, 0.0, 0.0]
                                     for e in (boundary - 0.1, boundary + 0.1,
                                               boundary - 0.1, boundary - 0.2)]))
-    assert module.on_first_branch(joints).tolist() == [False, True, False, False]
+    assert on_first_branch(joints).tolist() == [False, True, False, False]
     assert module.branch_crossings(joints) == 2
     np.testing.assert_allclose(module.wrist_lag(joints), 0.0, atol=1e-12)
     joints[2, 3] += 0.3

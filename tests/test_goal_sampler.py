@@ -15,6 +15,7 @@ from pccl_sim_bridge.goal_sampler import (
     GoalSampler,
     GoalSamplerConfig,
     couple_wrist,
+    on_first_branch,
     paper_wrist_1,
 )
 from pccl_sim_bridge.kinematics import HEIGHT_CHECK_FRAMES, UR5eKinematics
@@ -141,6 +142,42 @@ def test_paper_initial_pose_is_on_the_otherwise_branch() -> None:
     assert abs(PI / 2 + lift) + elbow < PI
     assert paper_wrist_1(lift, elbow) == q[3] == -elbow - lift
     np.testing.assert_array_equal(couple_wrist(q), q)
+
+
+def test_on_first_branch_is_where_the_coupling_takes_its_first_branch(
+        kin: UR5eKinematics) -> None:
+    """Uncoupled draws from the box: wrist_1 = -pi - lift exactly where the predicate holds
+    (the two branches agree only on a measure-zero set); ~9 % of the box is there."""
+    rng = np.random.default_rng(3)
+    q = rng.uniform(DEFAULT_SAMPLING_LOWER, DEFAULT_SAMPLING_UPPER, size=(20_000, 6))
+    first = on_first_branch(q)
+    assert first.dtype == bool and first.shape == (20_000,)
+    wrist = paper_wrist_1(q[:, 1], q[:, 2])
+    np.testing.assert_allclose(wrist[first], -PI - q[first, 1], atol=1e-15)
+    np.testing.assert_allclose(wrist[~first], -q[~first, 2] - q[~first, 1], atol=1e-15)
+    assert 0.06 < first.mean() < 0.12
+    assert on_first_branch(q[0]) is bool(first[0])  # one vector: a plain bool
+    assert on_first_branch(PAPER_INITIAL_POSE) is False
+
+
+def test_sample_with_accept_draws_only_accepted_valid_goals(kin: UR5eKinematics) -> None:
+    sampler = GoalSampler(kinematics=kin, seed=5)
+    goals = [sampler.sample(accept=on_first_branch) for _ in range(40)]
+    for goal in goals:
+        assert on_first_branch(goal.joint_positions)
+        assert sampler.is_valid(goal.joint_positions)
+        pose = kin.fk(goal.joint_positions)
+        np.testing.assert_allclose(goal.position, pose.position, atol=1e-12)
+    assert len({tuple(g.joint_positions) for g in goals}) == 40
+
+
+def test_sample_with_a_refusing_accept_names_it(kin: UR5eKinematics) -> None:
+    def never(_q: np.ndarray) -> bool:
+        return False
+
+    sampler = GoalSampler(GoalSamplerConfig(max_tries=30), kinematics=kin)
+    with pytest.raises(RuntimeError, match=r"no valid goal in 30 draws.*refused by never"):
+        sampler.sample(accept=never)
 
 
 def test_couple_wrist_sets_only_wrist_1_and_copies() -> None:

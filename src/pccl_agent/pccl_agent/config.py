@@ -121,6 +121,13 @@ class TrainConfig:
     fails again; the newest RETRY_CAPACITY (1000) failures are kept. Aims the experience at
     the goals the policy cannot reach yet (measured: the coupling's first-branch goals).
     Evaluation goals are never retried. 0 = the paper's fresh goals."""
+    first_branch_goal_fraction: float = 0.0
+    """Share of training goals drawn from the wrist coupling's first branch
+    (goal_sampler.on_first_branch: the elbow folded past pi/2 with the upper arm near
+    horizontal, ~4-5 % of fresh goals), by rejection from the same box, on their own
+    random stream. Measured: those goals are most of what the precise preset still misses.
+    Evaluation goals are never biased. 0 = the paper's goal distribution; needs the
+    coupling (goals.wrist_coupling)."""
     max_node_restarts: int = 3
     """ros transport with spawned nodes: restarts of a crashed sim/curriculum node."""
     spawn_nodes: bool = True
@@ -145,6 +152,9 @@ class TrainConfig:
         if not 0.0 <= self.retry_failed_goal_fraction <= 1.0:  # also refuses NaN
             raise ValueError(f"retry_failed_goal_fraction must be in [0, 1], got "
                              f"{self.retry_failed_goal_fraction}")
+        if not 0.0 <= self.first_branch_goal_fraction <= 1.0:  # also refuses NaN
+            raise ValueError(f"first_branch_goal_fraction must be in [0, 1], got "
+                             f"{self.first_branch_goal_fraction}")
         if not 0.0 <= self.random_start_fraction <= 1.0:  # also refuses NaN
             raise ValueError(f"random_start_fraction must be in [0, 1], got "
                              f"{self.random_start_fraction}")
@@ -187,6 +197,9 @@ class ExperimentConfig:
                               "coupled arm cannot reach uncoupled goals (turn both off, or "
                               "only task.wrist_coupling to drive all six joints towards the "
                               "paper's goals)")
+        if self.train.first_branch_goal_fraction > 0 and not self.goals.wrist_coupling:
+            raise ConfigError("train.first_branch_goal_fraction needs goals.wrist_coupling: "
+                              "without the coupling no goal is on its first branch")
         if self.task.step_scaling == "goal_distance" and self.replay.her_strategy != "none":
             raise ConfigError("task.step_scaling 'goal_distance' cannot be combined with "
                               f"replay.her_strategy '{self.replay.her_strategy}': the step an "

@@ -169,6 +169,13 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-0.25+log-reward+wrist-full": (
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           "task.wrist_catch_up=full")),
+    # The goals the preset still misses, trained on more often (docs/benchmarks.md, 11).
+    "precise-gain-0.25+log-reward+first-branch-0.2": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.first_branch_goal_fraction=0.2")),
+    "precise-gain-0.25+log-reward+first-branch-0.2+wrist-full": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.first_branch_goal_fraction=0.2", "task.wrist_catch_up=full")),
     "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),

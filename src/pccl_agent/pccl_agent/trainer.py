@@ -31,7 +31,7 @@ from pccl_agent.rollout import EpisodeResult, replay_fields, run_episode
 from pccl_agent.task import ReachTask
 from pccl_curriculum.schedules import epsilon_at
 from pccl_msgs_py.arm import Arm, ArmTimeoutError
-from pccl_sim_bridge.goal_sampler import Goal, GoalSampler
+from pccl_sim_bridge.goal_sampler import Goal, GoalSampler, on_first_branch
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
 logger = logging.getLogger(__name__)
@@ -69,7 +69,7 @@ class ScheduleEpsilon:
 def seeds_for(seed: int) -> dict[str, int]:
     """Independent child seeds of the master seed, one per random stream."""
     names = ("goals", "explore", "replay", "torch", "sim", "her",  # append only: keeps seeds
-             "epsilon_relabel", "start", "retry")
+             "epsilon_relabel", "start", "retry", "first_branch")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
 
@@ -105,6 +105,9 @@ class Trainer:
         # Failed training goals to retry (train.retry_failed_goal_fraction), oldest first.
         self.retry_rng = np.random.default_rng(seeds["retry"])
         self.failed_goals: list[Goal] = []
+        # Goals on the coupling's first branch (train.first_branch_goal_fraction).
+        self.first_branch_sampler = GoalSampler(config.goals, kinematics,
+                                                seed=seeds["first_branch"])
         self.epoch = 0  # next epoch to run
         self.env_steps = 0
         self.wall_s = 0.0
@@ -138,8 +141,12 @@ class Trainer:
         raise AssertionError("unreachable")
 
     def _training_goal(self) -> Goal:
-        """A failed goal to retry (train.retry_failed_goal_fraction) or a fresh one.
-        Draws nothing at fraction 0, so the paper's runs keep their random streams."""
+        """A first-branch goal (train.first_branch_goal_fraction), a failed goal to retry
+        (train.retry_failed_goal_fraction) or a fresh one. Draws nothing from a stream
+        whose fraction is 0, so the paper's runs keep their random streams."""
+        branch_fraction = self.config.train.first_branch_goal_fraction
+        if branch_fraction > 0.0 and self.first_branch_sampler.rng.random() < branch_fraction:
+            return self.first_branch_sampler.sample(accept=on_first_branch)
         fraction = self.config.train.retry_failed_goal_fraction
         if fraction > 0.0 and self.retry_rng.random() < fraction and self.failed_goals:
             return self.failed_goals.pop(int(self.retry_rng.integers(len(self.failed_goals))))
@@ -263,7 +270,8 @@ class Trainer:
                     "her": self.her_rng.bit_generator.state,
                     "epsilon_relabel": self.epsilon_rng.bit_generator.state,
                     "start": self.start_sampler.rng.bit_generator.state,
-                    "retry": self.retry_rng.bit_generator.state},
+                    "retry": self.retry_rng.bit_generator.state,
+                    "first_branch": self.first_branch_sampler.rng.bit_generator.state},
             # plain lists: checkpoints load with torch.load(weights_only=True)
             "failed_goals": [[*g.joint_positions.tolist(), *g.position.tolist(),
                               *g.quat_xyzw.tolist()] for g in self.failed_goals],
@@ -286,6 +294,8 @@ class Trainer:
             self.start_sampler.rng.bit_generator.state = state["rng"]["start"]
         if "retry" in state["rng"]:
             self.retry_rng.bit_generator.state = state["rng"]["retry"]
+        if "first_branch" in state["rng"]:
+            self.first_branch_sampler.rng.bit_generator.state = state["rng"]["first_branch"]
         self.failed_goals = [Goal(np.array(row[:6]), np.array(row[6:9]), np.array(row[9:13]))
                              for row in state.get("failed_goals", [])]
         self.epoch = int(state["epoch"])

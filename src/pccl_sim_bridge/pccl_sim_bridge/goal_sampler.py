@@ -10,6 +10,7 @@ No MuJoCo here: the agent uses this module.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +42,18 @@ def paper_wrist_1(shoulder_lift: float | np.ndarray, elbow: float | np.ndarray
     elb = np.asarray(elbow, dtype=np.float64)
     out = np.where(np.abs(PI / 2 + lift) + elb >= PI, -PI - lift, -elb - lift)
     return float(out) if out.ndim == 0 else out
+
+
+def on_first_branch(joints: np.ndarray) -> bool | np.ndarray:
+    """Whether joint vectors (..., 6) lie where the paper's coupling takes its first branch
+    (|pi/2 + shoulder_lift| + elbow >= pi, wrist_1 = -pi - shoulder_lift).
+
+    Those poses (~9 % of the default sampling box, ~4-5 % of the goals that clear the
+    table: the elbow folded past pi/2 with the upper arm near horizontal) are reached only
+    across the coupling's jump. A bool for one vector, an array of bools for several."""
+    joints = np.asarray(joints, dtype=np.float64)
+    out = np.abs(PI / 2 + joints[..., 1]) + joints[..., 2] >= PI
+    return bool(out) if out.ndim == 0 else out
 
 
 def couple_wrist(q: np.ndarray, limits: np.ndarray = POSITION_LIMITS) -> np.ndarray:
@@ -110,15 +123,20 @@ class GoalSampler:
         floor = self.config.table_height + self.config.min_clearance
         return bool(np.all(self.kinematics.frame_heights(q) >= floor))
 
-    def sample(self) -> Goal:
-        """One goal; raises RuntimeError if ``max_tries`` draws all hit the table."""
+    def sample(self, accept: Callable[[np.ndarray], bool] | None = None) -> Goal:
+        """One goal; with ``accept``, one whose joint angles it accepts (e.g.
+        ``on_first_branch``), drawn by rejection from the same box.
+
+        Raises RuntimeError if ``max_tries`` draws all hit the table or were refused."""
         for _ in range(self.config.max_tries):
             q = self.rng.uniform(self._lower, self._upper)
             if self.config.wrist_coupling:
                 q = couple_wrist(q)
-            if self.is_valid(q):
+            if (accept is None or accept(q)) and self.is_valid(q):
                 pose = self.kinematics.fk(q)
                 return Goal(q, pose.position, pose.quat_xyzw)
+        refused = "" if accept is None else f" or refused by {getattr(accept, '__name__', accept)}"
         raise RuntimeError(
             f"no valid goal in {self.config.max_tries} draws: the sampling box "
-            f"{self._lower.tolist()}..{self._upper.tolist()} is (nearly) all below the table")
+            f"{self._lower.tolist()}..{self._upper.tolist()} is (nearly) all below the "
+            f"table{refused}")
