@@ -173,6 +173,10 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-0.25+log-reward+first-branch-0.2": (
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           "train.first_branch_goal_fraction=0.2")),
+    "precise-gain-0.25+log-reward+first-branch-0.2+random-start-0.5": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.first_branch_goal_fraction=0.2",
+                          "train.random_start_fraction=0.5")),
     "precise-gain-0.25+log-reward+first-branch-0.2+wrist-full": (
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           "train.first_branch_goal_fraction=0.2", "task.wrist_catch_up=full")),
