@@ -4,11 +4,12 @@ One run starts two servers on a private ROS domain (localhost discovery):
   (a) a tiny echo node (this file with --echo-node) that answers each JointState command on
       ``/bare/pccl/joint_increment`` with one JointState on ``/bare/joint_states`` and one
       PoseStamped on ``/bare/pccl/ee_pose`` carrying the command's stamp (EventsExecutor,
-      no validation, no simulation);
+      messages as bytes like sim_node's, no validation, no simulation);
   (b) the real ``sim_node`` in kinematic mode under ``/sim`` (validation, clamping, MuJoCo
       step, Pinocchio FK, the same two answers).
-The same client loop drives both (send an increment, spin until the joint state AND the pose
-with that stamp are in), in interleaved rounds; the table gives the median round. Budget
+The same client drives both: the agent's own ``LockstepChannel`` (send an increment, take
+until the joint state AND the pose with that stamp are in, polling before it blocks), in
+interleaved rounds; the table gives the median round. Budget
 (DESIGN.md): the lockstep step within 2x of the bare ping-pong. Everything started here is
 ended here (SIGINT, then terminate, then kill).
 
@@ -40,6 +41,7 @@ ANSWER_TIMEOUT_S = 2.0
 
 # -- the bare echo server (runs in a child process) -----------------------------------------
 def echo_node_main(namespace: str) -> int:
+    """Answers each command with the two answers, as bytes (what sim_node sends), no work."""
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.executors import ExternalShutdownException
@@ -48,28 +50,21 @@ def echo_node_main(namespace: str) -> int:
     from pccl_msgs_py import contract
     from pccl_msgs_py.qos import LOCKSTEP_QOS
     from pccl_msgs_py.spinning import make_executor, spin_until_shutdown
+    from pccl_msgs_py.wire import decode_joint_state, encode_joint_state, encode_pose
 
     rclpy.init(args=["echo_node"])
     node = rclpy.create_node("echo_node", namespace=namespace)
     joint_pub = node.create_publisher(JointState, contract.JOINT_STATES_TOPIC, LOCKSTEP_QOS)
     pose_pub = node.create_publisher(PoseStamped, contract.EE_POSE_TOPIC, LOCKSTEP_QOS)
-    reply = JointState()
-    reply.name = list(contract.JOINT_NAMES)
-    reply.velocity = [0.0] * contract.NUM_JOINTS
-    reply.effort = [0.0] * contract.NUM_JOINTS
-    pose = PoseStamped()
-    pose.header.frame_id = contract.BASE_FRAME
-    pose.pose.orientation.w = 1.0
+    zeros, origin, identity = np.zeros(6), np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0])
 
-    def on_command(msg: JointState) -> None:
-        reply.header.stamp = msg.header.stamp
-        reply.position = msg.position
-        pose.header.stamp = msg.header.stamp
-        joint_pub.publish(reply)
-        pose_pub.publish(pose)
+    def on_command(raw: bytes) -> None:
+        command = decode_joint_state(raw)
+        joint_pub.publish(encode_joint_state(command.stamp_ns, command.position, zeros, zeros))
+        pose_pub.publish(encode_pose(command.stamp_ns, origin, identity))
 
     node.create_subscription(JointState, contract.JOINT_INCREMENT_TOPIC, on_command,
-                             LOCKSTEP_QOS)
+                             LOCKSTEP_QOS, raw=True)
     try:
         spin_until_shutdown(make_executor(node))
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -82,65 +77,37 @@ def echo_node_main(namespace: str) -> int:
 
 # -- the client --------------------------------------------------------------------------------
 class Target:
-    """The client side of one server: command publisher, answer subscriptions."""
+    """The client side of one server: the agent's own LockstepChannel in its namespace."""
 
     def __init__(self, context, namespace: str, label: str) -> None:
-        import rclpy
-        from geometry_msgs.msg import PoseStamped
-        from sensor_msgs.msg import JointState
-
-        from pccl_msgs_py import contract
-        from pccl_msgs_py.qos import LOCKSTEP_QOS
+        from pccl_agent.lockstep import LockstepChannel
 
         self.label = label
-        self.node = rclpy.create_node(f"bench_client_{namespace.strip('/')}",
-                                      namespace=namespace, context=context)
-        self.pub = self.node.create_publisher(JointState, contract.JOINT_INCREMENT_TOPIC,
-                                              LOCKSTEP_QOS)
-        self.joint_ns = -1
-        self.pose_ns = -1
-        self.joint_sub = self.node.create_subscription(
-            JointState, contract.JOINT_STATES_TOPIC, self._on_joint, LOCKSTEP_QOS)
-        self.pose_sub = self.node.create_subscription(
-            PoseStamped, contract.EE_POSE_TOPIC, self._on_pose, LOCKSTEP_QOS)
-        self.cmd = JointState()
-        self.cmd.name = list(contract.JOINT_NAMES)
+        self.channel = LockstepChannel(context, namespace)
+        self.node = self.channel.node
         self.stamp_ns = 1_000_000_000
         self.latencies_us: list[float] = []
 
-    def _on_joint(self, msg) -> None:
-        self.joint_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-    def _on_pose(self, msg) -> None:
-        self.pose_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
     def matched(self) -> bool:
-        return (self.pub.get_subscription_count() >= 1
-                and self.joint_sub.get_publisher_count() >= 1
-                and self.pose_sub.get_publisher_count() >= 1)
+        from pccl_msgs_py import contract
 
-    def send(self, increment: np.ndarray) -> int:
-        self.stamp_ns += 1000
-        self.cmd.header.stamp.sec = self.stamp_ns // 1_000_000_000
-        self.cmd.header.stamp.nanosec = self.stamp_ns % 1_000_000_000
-        self.cmd.position = increment.tolist()
-        self.pub.publish(self.cmd)
-        return self.stamp_ns
-
-    def answered(self, stamp_ns: int) -> bool:
-        return self.joint_ns == stamp_ns and self.pose_ns == stamp_ns
+        return (self.channel.command_pub.get_subscription_count() >= 1
+                and self.node.count_publishers(contract.JOINT_STATES_TOPIC) >= 1
+                and self.node.count_publishers(contract.EE_POSE_TOPIC) >= 1)
 
 
-def lockstep(executor, target: Target, increment: np.ndarray,
-             timeout_s: float = ANSWER_TIMEOUT_S) -> bool:
-    """One step: send, spin until both answers carry the stamp. False on timeout."""
+def lockstep(target: Target, increment: np.ndarray, timeout_s: float = ANSWER_TIMEOUT_S
+             ) -> bool:
+    """One step as RosArm takes it: send, take until both answers carry the stamp."""
+    channel = target.channel
     t0 = time.perf_counter()
-    stamp = target.send(increment)
-    deadline = t0 + timeout_s
-    while not (target.joint_ns == stamp and target.pose_ns == stamp):
-        if time.perf_counter() > deadline:
-            return False
-        executor.spin_once(timeout_sec=0.05)
+    target.stamp_ns += 1000
+    stamp = target.stamp_ns
+    channel.forget()
+    channel.send(stamp, increment)
+    if not channel.wait_until(lambda: stamp in channel.joints and stamp in channel.poses,
+                              timeout_s):
+        return False
     target.latencies_us.append((time.perf_counter() - t0) * 1e6)
     return True
 
@@ -162,30 +129,28 @@ def stop(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
 
 
 def callback_work_us(n: int = 20_000) -> float:
-    """What sim_node computes per command, without DDS: parse, step, FK, build 2 messages."""
-    from pccl_msgs_py.conversions import (
-        increment_from_msg,
-        increment_msg,
-        joint_state_msg,
-        ns_to_stamp,
-        pose_msg,
-    )
+    """What sim_node computes per command, without DDS: decode + check the command, step,
+    FK, encode the two answers."""
+    from pccl_msgs_py.conversions import command_increment_from_fields
+    from pccl_msgs_py.wire import decode_joint_state, encode_joint_state, encode_pose
     from pccl_sim_bridge.kinematics import UR5eKinematics
     from pccl_sim_bridge.simulator import SimConfig, UR5eSim
 
     sim, kin = UR5eSim(SimConfig(mode="kinematic")), UR5eKinematics()
     rng = np.random.default_rng(1)
-    msgs = [increment_msg(rng.uniform(-1, 1, 6) * math.pi / 6, ns_to_stamp(k + 1))
-            for k in range(1000)]
+    commands = [encode_joint_state(k + 1, rng.uniform(-1, 1, 6) * math.pi / 6)
+                for k in range(1000)]
     t0 = time.perf_counter()
     for k in range(n):
         if k % 100 == 0:
             sim.reset()
-        msg = msgs[k % 1000]
-        report = sim.step(increment_from_msg(msg))
+        command = decode_joint_state(commands[k % 1000])
+        increment = command_increment_from_fields(command.names, command.position,
+                                                  command.stamp_ns, -1)
+        report = sim.step(increment)
         pose = kin.fk(report.position)
-        joint_state_msg(report.position, msg.header.stamp, report.velocity, report.effort)
-        pose_msg(pose.position, pose.quat_xyzw, msg.header.stamp)
+        encode_joint_state(command.stamp_ns, report.position, report.velocity, report.effort)
+        encode_pose(command.stamp_ns, pose.position, pose.quat_xyzw)
     return (time.perf_counter() - t0) / n * 1e6
 
 
@@ -213,7 +178,6 @@ def run_benchmark(args: argparse.Namespace) -> int:
     procs: dict[str, subprocess.Popen] = {}
     context = None
     targets: list[Target] = []
-    executor = None
     try:
         for name, cmd in commands.items():
             with (logs / f"{name}.log").open("w") as log:
@@ -222,13 +186,10 @@ def run_benchmark(args: argparse.Namespace) -> int:
         import rclpy
         from rclpy.context import Context
 
-        from pccl_msgs_py.spinning import make_executor
-
         context = Context()
         rclpy.init(context=context)
         targets = [Target(context, "/bare", "(a) bare rclpy echo (EventsExecutor)"),
                    Target(context, "/sim", "(b) sim_node, kinematic")]
-        executor = make_executor(*(t.node for t in targets), context=context)
 
         def check_alive() -> None:
             for name, proc in procs.items():
@@ -242,13 +203,13 @@ def run_benchmark(args: argparse.Namespace) -> int:
             check_alive()
             if time.monotonic() > deadline:
                 raise RuntimeError(f"servers not discovered in {DISCOVERY_TIMEOUT_S} s")
-            executor.spin_once(timeout_sec=0.05)
+            time.sleep(0.05)
         discovery_s = time.monotonic() - t_start
         zero = np.zeros(6)
         for target in targets:  # GOTCHAS: the first exchange after matching may be lost
             for _ in range(int(DISCOVERY_TIMEOUT_S)):
                 check_alive()
-                if lockstep(executor, target, zero, timeout_s=1.0):
+                if lockstep(target, zero, timeout_s=1.0):
                     break
             else:
                 raise RuntimeError(f"{target.label} never answered")
@@ -258,7 +219,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
         per_round = max(1, args.steps // args.rounds)
         for target in targets:  # warm-up
             for k in range(args.warmup):
-                if not lockstep(executor, target, actions[k % 4096]):
+                if not lockstep(target, actions[k % 4096]):
                     raise RuntimeError(f"{target.label}: no answer within {ANSWER_TIMEOUT_S} s")
             target.latencies_us.clear()
         rates: dict[str, list[float]] = {t.label: [] for t in targets}
@@ -267,17 +228,15 @@ def run_benchmark(args: argparse.Namespace) -> int:
             for target in order:
                 t0 = time.perf_counter()
                 for k in range(per_round):
-                    if not lockstep(executor, target, actions[(r * per_round + k) % 4096]):
+                    if not lockstep(target, actions[(r * per_round + k) % 4096]):
                         check_alive()
                         raise RuntimeError(
                             f"{target.label}: no answer within {ANSWER_TIMEOUT_S} s")
                 rates[target.label].append(per_round / (time.perf_counter() - t0))
         check_alive()
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
         for target in targets:
-            target.node.destroy_node()
+            target.channel.close()
         if context is not None:
             rclpy.try_shutdown(context=context)
         for proc in procs.values():

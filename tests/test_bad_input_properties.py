@@ -17,6 +17,7 @@ import rclpy
 from conftest import next_domain_id
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 from pccl_msgs_py.contract import JOINT_NAMES, MAX_STEP_RAD, POSITION_LIMITS
@@ -55,12 +56,13 @@ def node():
         print(f"\nbad-input cases tried: {CASES['tried']}, refused: {CASES['refused']}")
 
 
-def command(names, values, stamp_ns: int) -> JointState:
+def command(names, values, stamp_ns: int) -> bytes:
+    """The command as sim_node's raw subscription hands it over: serialized by rclpy."""
     msg = JointState()
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.name = list(names)
     msg.position = [float(v) for v in values]
-    return msg
+    return serialize_message(msg)
 
 
 def is_valid(names, values) -> bool:

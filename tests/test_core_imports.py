@@ -35,6 +35,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_msgs_py",
     "pccl_msgs_py.contract",
     "pccl_msgs_py.arm",
+    "pccl_msgs_py.wire",  # rclpy only inside its fallback, imported late
     "pccl_sim_bridge",
     "pccl_sim_bridge.description",
     "pccl_sim_bridge.kinematics",
@@ -84,6 +85,7 @@ ROS_ADAPTERS = (
     "pccl_sim_bridge.ur_bridge_node",
     "pccl_curriculum.curriculum_node",
     "pccl_agent.ros_interface",
+    "pccl_agent.lockstep",
 )
 """Thin layers over rclpy: allowed (and expected) to import ROS."""
 

@@ -1,8 +1,10 @@
 """The agent's side of the ROS graph: ``Arm`` and ``EpsilonSource`` over the contract.
 
-One node ("pccl_agent"), one EventsExecutor, one thread (GOTCHAS: the EventsExecutor
-deadlocks when spun from a background thread while another thread publishes). Every wait
-is bounded and a timeout names the silent topic or service.
+Two nodes in one thread: "pccl_agent" with one EventsExecutor (reset service, curriculum,
+serve's goals; GOTCHAS: the EventsExecutor deadlocks when spun from a background thread
+while another thread publishes) and "pccl_agent_lockstep", which no executor spins: the
+per-step topics, taken directly (``pccl_agent.lockstep``). Every wait is bounded and a
+timeout names the silent topic or service.
 """
 
 from __future__ import annotations
@@ -12,23 +14,14 @@ import time
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, Int64
 from std_srvs.srv import Trigger
 
+from pccl_agent.lockstep import DEFAULT_BUSY_POLL_S, LockstepChannel
 from pccl_msgs_py import contract
 from pccl_msgs_py.arm import ArmState, ArmTimeoutError
 from pccl_msgs_py.contract import ContractError
-from pccl_msgs_py.conversions import (
-    increment_msg,
-    joint_positions_from_msg,
-    ns_to_stamp,
-    pose_from_msg,
-    stamp_to_ns,
-)
-from pccl_msgs_py.qos import LATCHED_QOS, LOCKSTEP_QOS, STATUS_QOS
+from pccl_msgs_py.qos import LATCHED_QOS
 from pccl_msgs_py.spinning import make_executor, spin_until
 
 logger = logging.getLogger(__name__)
@@ -42,12 +35,14 @@ class AgentRosInterface:
 
     def __init__(self, namespace: str = "", arm_timeout_s: float = 10.0,
                  curriculum_timeout_s: float = 10.0, need_curriculum: bool = True,
-                 ros_args: list[str] | None = None, recovery_timeout_s: float = 0.0) -> None:
+                 ros_args: list[str] | None = None, recovery_timeout_s: float = 0.0,
+                 busy_poll_s: float = DEFAULT_BUSY_POLL_S,
+                 spin_while_stepping: bool = False) -> None:
         self.context = rclpy.Context()
         rclpy.init(args=["pccl_agent", *(ros_args or [])], context=self.context)
         self.node = rclpy.create_node("pccl_agent", namespace=namespace, context=self.context)
         self.executor = make_executor(self.node, context=self.context)
-        self.arm = RosArm(self, arm_timeout_s)
+        self.arm = RosArm(self, arm_timeout_s, busy_poll_s, spin_while_stepping)
         self.epsilon_source = (RosEpsilonSource(self, curriculum_timeout_s, recovery_timeout_s)
                                if need_curriculum else None)
 
@@ -64,66 +59,47 @@ class AgentRosInterface:
         try:
             self.executor.shutdown()
         finally:
+            self.arm.close()
             self.node.destroy_node()
             rclpy.try_shutdown(context=self.context)
 
 
 class RosArm:
-    """``Arm`` over ``pccl/joint_increment`` -> ``joint_states`` + ``pccl/ee_pose``."""
+    """``Arm`` over ``pccl/joint_increment`` -> ``joint_states`` + ``pccl/ee_pose``.
 
-    def __init__(self, ros: AgentRosInterface, timeout_s: float) -> None:
+    The three lockstep topics (and ``pccl/arm_status``, for refusals) go through a
+    ``LockstepChannel``: serialized bytes taken directly, off the executor (see
+    ``pccl_agent.lockstep`` for the measured why). With ``spin_while_waiting`` the main
+    executor is spun once right after each command is sent and then whenever the answer
+    is slower than the busy poll, so other callbacks (serve's goals) fire mid-reach however
+    fast the arm answers; training leaves it off and waits on the channel alone.
+    """
+
+    def __init__(self, ros: AgentRosInterface, timeout_s: float,
+                 busy_poll_s: float = DEFAULT_BUSY_POLL_S,
+                 spin_while_waiting: bool = False) -> None:
         self.ros = ros
         self.timeout_s = timeout_s
-        node = ros.node
-        self._cmd_pub = node.create_publisher(JointState, contract.JOINT_INCREMENT_TOPIC,
-                                              LOCKSTEP_QOS)
-        node.create_subscription(JointState, contract.JOINT_STATES_TOPIC, self._on_joints,
-                                 LOCKSTEP_QOS)
-        node.create_subscription(PoseStamped, contract.EE_POSE_TOPIC, self._on_pose,
-                                 LOCKSTEP_QOS)
-        node.create_subscription(DiagnosticStatus, contract.ARM_STATUS_TOPIC, self._on_status,
-                                 STATUS_QOS)
-        self._reset_client = node.create_client(Trigger, contract.RESET_SERVICE)
-        self._command = increment_msg(np.zeros(contract.NUM_JOINTS), ns_to_stamp(0))  # reused
-        self._joints: dict[int, np.ndarray] = {}
-        self._poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        self._refused: dict[int, str] = {}
+        self._spin = (lambda slice_s: ros.executor.spin_once(timeout_sec=min(slice_s, 0.001))
+                      ) if spin_while_waiting else None
+        self.channel = LockstepChannel(ros.context, ros.node.get_namespace(), busy_poll_s,
+                                       self._spin)
+        self._reset_client = ros.node.create_client(Trigger, contract.RESET_SERVICE)
         self._last_stamp_ns = 0
-        self._latest_stamp_ns = -1
         self.before_retry = None  # callable run before each recovery try
-
-    # -- callbacks (keep only what a pending request can still use) -------------------
-    def _on_joints(self, msg: JointState) -> None:
-        stamp = stamp_to_ns(msg.header.stamp)
-        try:
-            self._joints[stamp] = joint_positions_from_msg(msg)
-        except ContractError as exc:
-            self.ros.node.get_logger().warning(f"ignoring malformed joint_states: {exc}")
-        self._latest_stamp_ns = max(self._latest_stamp_ns, stamp)
-
-    def _on_pose(self, msg: PoseStamped) -> None:
-        try:
-            self._poses[stamp_to_ns(msg.header.stamp)] = pose_from_msg(msg, what="pccl/ee_pose")
-        except ContractError as exc:
-            self.ros.node.get_logger().warning(f"ignoring malformed pccl/ee_pose: {exc}")
-
-    def _on_status(self, msg: DiagnosticStatus) -> None:
-        values = {kv.key: kv.value for kv in msg.values}
-        if values.get("moved") == "false" and "stamp_ns" in values:
-            self._refused[int(values["stamp_ns"])] = msg.message
 
     # -- discovery -------------------------------------------------------------------
     def wait_for_arm(self, timeout_s: float) -> None:
         node = self.ros.node
         ok = self.ros.spin_until(
-            lambda: self._cmd_pub.get_subscription_count() > 0
+            lambda: self.channel.command_pub.get_subscription_count() > 0
             and node.count_publishers(contract.JOINT_STATES_TOPIC) > 0
             and node.count_publishers(contract.EE_POSE_TOPIC) > 0
             and self._reset_client.service_is_ready(), timeout_s)
         if not ok:
             missing = [name for name, present in (
                 (f"subscriber of {contract.JOINT_INCREMENT_TOPIC}",
-                 self._cmd_pub.get_subscription_count() > 0),
+                 self.channel.command_pub.get_subscription_count() > 0),
                 (f"publisher of {contract.JOINT_STATES_TOPIC}",
                  node.count_publishers(contract.JOINT_STATES_TOPIC) > 0),
                 (f"publisher of {contract.EE_POSE_TOPIC}",
@@ -141,9 +117,10 @@ class RosArm:
         published before, so any joint state + pose pair newer than the newest stamp seen
         before the call describes the arm after the reset.
         """
-        before = self._latest_stamp_ns
-        self._joints.clear()
-        self._poses.clear()
+        channel = self.channel
+        channel.drain()
+        before = channel.latest_stamp_ns
+        channel.forget()
         future = self._reset_client.call_async(Trigger.Request())
         if not self.ros.spin_until(future.done, self.timeout_s):
             self._reset_client.remove_pending_request(future)
@@ -154,38 +131,38 @@ class RosArm:
             raise RuntimeError(f"arm refused reset: {response.message}")
 
         def fresh() -> int | None:
-            stamps = [s for s in self._joints if s > before and s in self._poses]
+            stamps = [s for s in channel.joints if s > before and s in channel.poses]
             return min(stamps) if stamps else None
 
-        if not self.ros.spin_until(lambda: fresh() is not None, self.timeout_s):
+        if not channel.wait_until(lambda: fresh() is not None, self.timeout_s):
             raise ArmTimeoutError(f"arm reset but published no {contract.JOINT_STATES_TOPIC} + "
                                   f"{contract.EE_POSE_TOPIC} within {self.timeout_s:.1f} s")
         stamp = fresh()
-        position, quat = self._poses[stamp]
-        return ArmState(self._joints[stamp], position, quat, stamp)
+        position, quat = channel.poses[stamp]
+        return ArmState(channel.joints[stamp], position, quat, stamp)
 
     def step(self, increment: np.ndarray) -> ArmState:
         stamp_ns = max(time.time_ns(), self._last_stamp_ns + 1)
         self._last_stamp_ns = stamp_ns
-        self._joints.clear()
-        self._poses.clear()
-        command = self._command  # rclpy copies it into DDS at publish: safe to reuse
-        command.header.stamp = ns_to_stamp(stamp_ns)
-        command.position = [float(v) for v in increment]
-        self._cmd_pub.publish(command)
-        answered = self.ros.spin_until(
-            lambda: (stamp_ns in self._joints and stamp_ns in self._poses)
-            or stamp_ns in self._refused, self.timeout_s)
-        if stamp_ns in self._refused:
-            raise ContractError(f"arm refused the command: {self._refused.pop(stamp_ns)}")
+        channel = self.channel
+        channel.forget()
+        channel.send(stamp_ns, increment)
+        if self._spin is not None:  # one pass while the arm moves, however fast it answers
+            self._spin(0.0)
+        joints, poses, refused = channel.joints, channel.poses, channel.refused
+        answered = channel.wait_until(
+            lambda: (stamp_ns in joints and stamp_ns in poses) or stamp_ns in refused,
+            self.timeout_s)
+        if stamp_ns in refused:
+            raise ContractError(f"arm refused the command: {refused.pop(stamp_ns)}")
         if not answered:
-            silent = [t for t, got in ((contract.JOINT_STATES_TOPIC, stamp_ns in self._joints),
-                                       (contract.EE_POSE_TOPIC, stamp_ns in self._poses))
+            silent = [t for t, got in ((contract.JOINT_STATES_TOPIC, stamp_ns in joints),
+                                       (contract.EE_POSE_TOPIC, stamp_ns in poses))
                       if not got]
             raise ArmTimeoutError(f"arm did not answer step {stamp_ns} within "
                                   f"{self.timeout_s:.1f} s: silent {silent}")
-        position, quat = self._poses[stamp_ns]
-        return ArmState(self._joints[stamp_ns], position, quat, stamp_ns)
+        position, quat = poses[stamp_ns]
+        return ArmState(joints[stamp_ns], position, quat, stamp_ns)
 
     def wait_until_ready(self, timeout_s: float) -> None:
         """Wait for a silent arm to come back: rediscovered AND answering a reset.
@@ -208,7 +185,8 @@ class RosArm:
         raise ArmTimeoutError(f"arm still silent after waiting {timeout_s:.0f} s: {last}")
 
     def close(self) -> None:
-        """The interface owns the node; nothing per-arm to release."""
+        """Release the lockstep node (the interface owns the main one)."""
+        self.channel.close()
 
 
 class RosEpsilonSource:

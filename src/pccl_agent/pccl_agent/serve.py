@@ -252,7 +252,7 @@ class GoalServer:
     """The serve node's goal side: subscription, validation, queue, results.
 
     Everything runs on the agent node's one EventsExecutor thread: goal callbacks fire
-    while the arm is being stepped (RosArm spins while it waits), so a goal can queue or
+    while the arm is being stepped (RosArm spins it while it waits), so a goal can queue or
     pre-empt mid-reach.
     """
 
@@ -448,7 +448,7 @@ def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSetti
         if graph is not None:
             graph.start()
         ros = AgentRosInterface(args.namespace, args.arm_timeout, need_curriculum=False,
-                                ros_args=ros_args)
+                                ros_args=ros_args, spin_while_stepping=True)
         reacher = Reacher(policy, ros.arm, settings.max_steps, settings.reset_each_goal)
         server = GoalServer(ros, reacher, validator, settings)
         log = ros.node.get_logger()

@@ -58,16 +58,29 @@ def joint_positions_from_msg(msg: JointState, what: str = "joint_states") -> np.
 
 def increment_from_msg(msg: JointState) -> np.ndarray:
     """The increment (6,) rad of a ``pccl/joint_increment`` command, validated."""
-    if len(msg.position) == 0:
+    return increment_from_fields(list(msg.name), list(msg.position))
+
+
+def increment_from_fields(names: list[str] | tuple[str, ...],
+                          position: list[float] | np.ndarray) -> np.ndarray:
+    """``increment_from_msg`` on a command's decoded fields (``pccl_msgs_py.wire``)."""
+    if len(position) == 0:
         raise ContractError("pccl/joint_increment: 'position' is empty (increments go there)")
-    return order_by_name(list(msg.name), list(msg.position), "pccl/joint_increment")
+    return order_by_name(names, position, "pccl/joint_increment")
 
 
 def command_increment(msg: JointState, last_stamp_ns: int) -> np.ndarray:
     """The increment of a ``pccl/joint_increment`` command that an arm may apply: valid by
     ``increment_from_msg`` and stamped after the last accepted command (lockstep)."""
-    increment = increment_from_msg(msg)
-    stamp_ns = stamp_to_ns(msg.header.stamp)
+    return command_increment_from_fields(list(msg.name), list(msg.position),
+                                         stamp_to_ns(msg.header.stamp), last_stamp_ns)
+
+
+def command_increment_from_fields(names: list[str] | tuple[str, ...],
+                                  position: list[float] | np.ndarray, stamp_ns: int,
+                                  last_stamp_ns: int) -> np.ndarray:
+    """``command_increment`` on a command's decoded fields (``pccl_msgs_py.wire``)."""
+    increment = increment_from_fields(names, position)
     if stamp_ns <= last_stamp_ns:
         raise ContractError(f"stale or repeated stamp {stamp_ns} ns (last accepted "
                             f"{last_stamp_ns} ns): every command needs a newer stamp")
@@ -96,13 +109,21 @@ def pose_from_msg(msg: PoseStamped, expected_frame: str = BASE_FRAME,
     QUAT_NORM_TOLERANCE; a nearly unit quaternion is renormalised (one within 1e-12
     of unit is returned untouched, so FK poses cross the graph bit-identically).
     """
-    if msg.header.frame_id != expected_frame:
+    p, o = msg.pose.position, msg.pose.orientation
+    return pose_from_values(msg.header.frame_id, (p.x, p.y, p.z, o.x, o.y, o.z, o.w),
+                            expected_frame, what)
+
+
+def pose_from_values(frame_id: str, values: tuple[float, ...] | list[float],
+                     expected_frame: str = BASE_FRAME, what: str = "pose"
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """``pose_from_msg`` on a pose's decoded fields: ``values`` = x, y, z, qx, qy, qz, qw."""
+    if frame_id != expected_frame:
         raise ContractError(
-            f"{what}: frame_id '{msg.header.frame_id}' is not '{expected_frame}'; "
+            f"{what}: frame_id '{frame_id}' is not '{expected_frame}'; "
             f"transform the pose into '{expected_frame}' before sending it"
         )
-    p, o = msg.pose.position, msg.pose.orientation
-    values = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)  # plain floats: this runs every step
+    values = tuple(float(v) for v in values)  # plain floats: this runs every step
     position = np.array(values[:3], dtype=np.float64)
     quat = np.array(values[3:], dtype=np.float64)
     if not all(map(math.isfinite, values)):

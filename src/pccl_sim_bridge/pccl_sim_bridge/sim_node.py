@@ -2,7 +2,9 @@
 
 Lockstep: each ``pccl/joint_increment`` command is validated, applied (clamped to the
 per-step maximum and to the joint limits) and answered with a ``joint_states`` and a
-``pccl/ee_pose`` message carrying the command's stamp. A refused command (NaN/inf, wrong
+``pccl/ee_pose`` message carrying the command's stamp. The three travel as serialized
+bytes (``pccl_msgs_py.wire``): the same messages on the wire, without building rclpy
+message objects on every step. A refused command (NaN/inf, wrong
 count, unknown or duplicate names, a stamp not newer than the last accepted one) moves
 nothing, gets no answer, and is reported once as a warning and on ``pccl/arm_status``.
 """
@@ -22,16 +24,11 @@ from std_srvs.srv import Trigger
 
 from pccl_msgs_py import contract
 from pccl_msgs_py.contract import ContractError
-from pccl_msgs_py.conversions import (
-    command_increment,
-    joint_state_msg,
-    ns_to_stamp,
-    pose_msg,
-    stamp_to_ns,
-)
+from pccl_msgs_py.conversions import command_increment_from_fields
 from pccl_msgs_py.params import InvalidParameterError, declare_config, describe_config
 from pccl_msgs_py.qos import LOCKSTEP_QOS, STATUS_QOS
 from pccl_msgs_py.spinning import run_node
+from pccl_msgs_py.wire import decode_joint_state, encode_joint_state, encode_pose
 from pccl_sim_bridge.kinematics import UR5eKinematics
 from pccl_sim_bridge.simulator import SimConfig, StepReport, UR5eSim
 
@@ -64,7 +61,7 @@ class SimArmNode(Node):
         self._status_pub = self.create_publisher(DiagnosticStatus, contract.ARM_STATUS_TOPIC,
                                                  STATUS_QOS)
         self.create_subscription(JointState, contract.JOINT_INCREMENT_TOPIC, self._on_increment,
-                                 LOCKSTEP_QOS)
+                                 LOCKSTEP_QOS, raw=True)
         self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
         if idle_hz > 0:
             self.create_timer(1.0 / idle_hz, self._on_idle_timer)
@@ -73,20 +70,25 @@ class SimArmNode(Node):
             f" s, initial_pose={list(self.config.initial_pose)}")
 
     # -- commands ----------------------------------------------------------------------
-    def _on_increment(self, msg: JointState) -> None:
-        stamp_ns = stamp_to_ns(msg.header.stamp)
+    def _on_increment(self, raw: bytes) -> None:
         try:
-            increment = command_increment(msg, self._last_stamp_ns)
+            command = decode_joint_state(raw)
         except ContractError as exc:
-            self._refuse(stamp_ns, str(exc))
+            self._refuse(-1, str(exc))
             return
-        self._last_stamp_ns = stamp_ns
+        try:
+            increment = command_increment_from_fields(command.names, command.position,
+                                                      command.stamp_ns, self._last_stamp_ns)
+        except ContractError as exc:
+            self._refuse(command.stamp_ns, str(exc))
+            return
+        self._last_stamp_ns = command.stamp_ns
         self._last_command_time = time.monotonic()
         self._report = self.sim.step(increment)
         if self._report.step_clamped:
-            self._warn(stamp_ns, f"increment {increment.tolist()} exceeds the per-step maximum "
-                                 f"{self.config.max_step:.4f} rad: clamped", clamped=True)
-        self._publish_state(msg.header.stamp)
+            self._warn(command.stamp_ns, f"increment {increment.tolist()} exceeds the per-step "
+                       f"maximum {self.config.max_step:.4f} rad: clamped", clamped=True)
+        self._publish_state(command.stamp_ns)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -101,20 +103,19 @@ class SimArmNode(Node):
             self._publish_state(self._own_stamp())
 
     # -- answers -----------------------------------------------------------------------
-    def _own_stamp(self):
-        """A stamp for a state the node publishes unasked (reset, idle): above every stamp
-        it published before, whatever the agent's clock, so "newer than the last one I saw"
-        tells a client the state is fresh."""
-        stamp_ns = max(self.get_clock().now().nanoseconds, self._last_published_ns + 1)
-        return ns_to_stamp(stamp_ns)
+    def _own_stamp(self) -> int:
+        """A stamp (ns) for a state the node publishes unasked (reset, idle): above every
+        stamp it published before, whatever the agent's clock, so "newer than the last one
+        I saw" tells a client the state is fresh."""
+        return max(self.get_clock().now().nanoseconds, self._last_published_ns + 1)
 
-    def _publish_state(self, stamp) -> None:
-        self._last_published_ns = max(self._last_published_ns, stamp_to_ns(stamp))
+    def _publish_state(self, stamp_ns: int) -> None:
+        self._last_published_ns = max(self._last_published_ns, stamp_ns)
         report: StepReport = self._report
         pose = self.kinematics.fk(report.position)
-        self._joint_pub.publish(joint_state_msg(report.position, stamp, report.velocity,
-                                                report.effort))
-        self._pose_pub.publish(pose_msg(pose.position, pose.quat_xyzw, stamp))
+        self._joint_pub.publish(encode_joint_state(stamp_ns, report.position, report.velocity,
+                                                   report.effort))
+        self._pose_pub.publish(encode_pose(stamp_ns, pose.position, pose.quat_xyzw))
 
     def _refuse(self, stamp_ns: int, reason: str) -> None:
         self._warn(stamp_ns, f"command refused, arm not moved: {reason}", clamped=False)
