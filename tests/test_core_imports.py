@@ -63,6 +63,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.reacher",
     "pccl_agent.experiments",
     "pccl_agent.report",
+    "pccl_agent.affinity",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
 

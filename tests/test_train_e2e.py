@@ -53,7 +53,9 @@ def test_ros_training_smoke_uses_the_curriculum_nodes_epsilon(ros_domain: int,
     ("paper", []),
     ("precise", []),  # agent-side step scaling
     ("paper", ["--set", "train.random_start_fraction=0.5"]),  # positioning moves first
-], ids=["paper", "precise", "random-start"])
+    # the other ways of waiting: nodes and rollouts pinned, no polling (blocking waits)
+    ("paper", ["--set", "train.pin_cpus=true", "--set", "train.lockstep_busy_poll_s=0"]),
+], ids=["paper", "precise", "random-start", "pinned-blocking"])
 def test_ros_and_inproc_transports_give_identical_transitions(ros_domain: int,
                                                               tmp_path: Path, preset: str,
                                                               extra: list[str]) -> None:
@@ -126,6 +128,8 @@ def test_malformed_yaml_is_refused_before_anything_starts(tmp_path: Path, capsys
     (["--em", "0.5", "--e0", "0.1"], "em"),
     (["--set", "task.step_scaling=goal_distance", "--set", "replay.her_strategy=future"],
      "her_strategy"),
+    (["--set", "train.lockstep_busy_poll_s=-0.001"], "lockstep_busy_poll_s"),
+    (["--set", "train.lockstep_busy_poll_s=.nan"], "lockstep_busy_poll_s"),
 ])
 def test_out_of_range_hyperparameters_name_the_field(tmp_path: Path, args: list[str],
                                                      named: str, capsys) -> None:

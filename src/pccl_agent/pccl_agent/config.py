@@ -121,6 +121,17 @@ class TrainConfig:
     fails again; the newest RETRY_CAPACITY (1000) failures are kept. Aims the experience at
     the goals the policy cannot reach yet (measured: the coupling's first-branch goals).
     Evaluation goals are never retried. 0 = the paper's fresh goals."""
+    lockstep_busy_poll_s: float = 0.002
+    """ros transport: how long the agent polls for the arm's answer to a step before it
+    blocks (pccl_agent.lockstep). A sim_node answers within ~0.3-0.5 ms here, and a blocked
+    wait costs a wake-up and a cold core; a real arm's step takes a control period, so the
+    poll costs at most this much CPU per step. 0 = always block."""
+    pin_cpus: bool = False
+    """ros transport, Linux: sim_node and curriculum_node on the last CPU this process may
+    use, the agent's rollouts on the first, its updates on all (pccl_agent.affinity).
+    Measured on a 2-vCPU VM: one A/B pair 31 % faster, three later interleaved pairs no
+    difference (docs/benchmarks.md); off by default: on a shared machine it fights the
+    scheduler for other work."""
     first_branch_goal_fraction: float = 0.0
     """Share of training goals drawn from the wrist coupling's first branch
     (goal_sampler.on_first_branch: the elbow folded past pi/2 with the upper arm near
@@ -158,6 +169,9 @@ class TrainConfig:
         if not 0.0 <= self.random_start_fraction <= 1.0:  # also refuses NaN
             raise ValueError(f"random_start_fraction must be in [0, 1], got "
                              f"{self.random_start_fraction}")
+        if not 0.0 <= self.lockstep_busy_poll_s <= 1.0:  # also refuses NaN
+            raise ValueError(f"lockstep_busy_poll_s must be in [0, 1] s, got "
+                             f"{self.lockstep_busy_poll_s}")
         if self.max_node_restarts < 0:
             raise ValueError(f"max_node_restarts must be >= 0, got {self.max_node_restarts}")
         if self.seed < 0:

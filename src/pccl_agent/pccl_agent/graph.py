@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from pccl_agent.affinity import thread_affinity
 from pccl_agent.config import ExperimentConfig
 
 logger = logging.getLogger(__name__)
@@ -66,10 +67,12 @@ class NodeGraph:
     """
 
     def __init__(self, config: ExperimentConfig, run_dir: Path, sim_seed: int,
-                 max_restarts: int = 0, specs: list[NodeSpec] | None = None) -> None:
+                 max_restarts: int = 0, specs: list[NodeSpec] | None = None,
+                 cpus: set[int] | None = None) -> None:
         self.procs: list[tuple[str, subprocess.Popen]] = []
         self.run_dir = run_dir
         self.max_restarts = max_restarts
+        self.cpus = cpus  # where the children run (train.pin_cpus); None = anywhere
         self.restarts = 0
         self._specs = specs if specs is not None else [
             ("sim_node", "pccl_sim_bridge.sim_node", sim_node_args(config, sim_seed)),
@@ -82,7 +85,8 @@ class NodeGraph:
                       for name, module, args in self._specs]
 
     def _spawn(self, name: str, module: str, args: list[str]) -> subprocess.Popen:
-        with (self.run_dir / f"{name}.log").open("a") as log:
+        # A child inherits the affinity of the thread that starts it, DDS threads included.
+        with (self.run_dir / f"{name}.log").open("a") as log, thread_affinity(self.cpus):
             # sys.executable: the ROS wheels' bootstrap only sets up this interpreter.
             proc = subprocess.Popen([sys.executable, "-m", module, *args], stdout=log,
                                     stderr=subprocess.STDOUT, env=os.environ.copy())

@@ -35,6 +35,7 @@ class TrainingSession:
         self._ros = None
         self._writer = None
         self._bar = None
+        self._rollout_cpus: set[int] | None = None
 
     def __enter__(self) -> TrainingSession:
         cfg = self.config
@@ -44,22 +45,33 @@ class TrainingSession:
             arm = InProcessArm(sim_config_for(cfg))
             epsilon_source = ScheduleEpsilon(cfg.curriculum)
         else:
+            from pccl_agent.affinity import lockstep_cpus
             from pccl_agent.graph import NodeGraph
             from pccl_agent.ros_interface import AgentRosInterface
 
+            cpus = lockstep_cpus() if cfg.train.pin_cpus else None
+            if cfg.train.pin_cpus:
+                logger.info("pin_cpus: %s", "impossible here (needs Linux and two CPUs)"
+                            if cpus is None else f"agent rollouts on CPU {cpus[0]}, "
+                                                 f"nodes on CPU {cpus[1]}")
+            if cpus is not None:
+                self._rollout_cpus = cpus[0]
             if cfg.train.spawn_nodes:
                 self._graph = NodeGraph(cfg, self.run_dir, seeds_for(cfg.train.seed)["sim"],
-                                        max_restarts=cfg.train.max_node_restarts)
+                                        max_restarts=cfg.train.max_node_restarts,
+                                        cpus=None if cpus is None else cpus[1])
                 self._graph.start()
             self._ros = AgentRosInterface(cfg.train.namespace, cfg.train.arm_timeout_s,
                                           cfg.train.curriculum_timeout_s,
                                           ros_args=self.ros_args,
-                                          recovery_timeout_s=cfg.train.arm_recovery_timeout_s)
+                                          recovery_timeout_s=cfg.train.arm_recovery_timeout_s,
+                                          busy_poll_s=cfg.train.lockstep_busy_poll_s)
             arm, epsilon_source = self._ros.arm, self._ros.epsilon_source
             if self._graph is not None:  # a crashed child is restarted while we wait for it
                 arm.before_retry = self._graph.restart_dead
                 epsilon_source.before_retry = self._graph.restart_dead
-        self.trainer = Trainer(cfg, arm, epsilon_source, self.run_dir)
+        self.trainer = Trainer(cfg, arm, epsilon_source, self.run_dir,
+                               rollout_cpus=self._rollout_cpus)
         if self.resume:
             self.trainer.restore()
             logger.info("resumed %s at epoch %d", self.run_dir, self.trainer.epoch)

@@ -17,6 +17,7 @@ from typing import Protocol
 
 import numpy as np
 
+from pccl_agent.affinity import thread_affinity
 from pccl_agent.checkpoint import (
     CheckpointError,
     interrupts_deferred,
@@ -78,8 +79,10 @@ class Trainer:
     """Runs epochs of rollouts and DDPG updates, evaluates, logs and checkpoints."""
 
     def __init__(self, config: ExperimentConfig, arm: Arm, epsilon_source: EpsilonSource,
-                 run_dir: Path, on_epoch: Callable[[dict], None] | None = None) -> None:
+                 run_dir: Path, on_epoch: Callable[[dict], None] | None = None,
+                 rollout_cpus: set[int] | None = None) -> None:
         self.config = config.validate()
+        self.rollout_cpus = rollout_cpus  # where episodes run (train.pin_cpus); None = anywhere
         self.arm = arm
         self.epsilon_source = epsilon_source
         self.run_dir = Path(run_dir)
@@ -168,8 +171,9 @@ class Trainer:
     def evaluate(self, epsilon: float | None = None) -> dict[str, float]:
         """Greedy policy on the fixed evaluation goals at ``epsilon`` (default e_m)."""
         eps = self.config.final_precision if epsilon is None else epsilon
-        results = [self.run_episode(g, eps, explore=False, collect=False)
-                   for g in self.eval_goals]
+        with thread_affinity(self.rollout_cpus):
+            results = [self.run_episode(g, eps, explore=False, collect=False)
+                       for g in self.eval_goals]
         return {"success": float(np.mean([r.success for r in results])),
                 "pos_err": float(np.median([r.final_pos_err for r in results])),
                 "orient_err": float(np.median([r.final_orient_err for r in results]))}
@@ -192,22 +196,23 @@ class Trainer:
         epsilon = float(self.epsilon_source.epsilon_for(epoch, self.train_successes[:epoch]))
         cfg = self.config.train
         successes = 0
-        for _ in range(cfg.episodes_per_epoch):
-            goal = self._training_goal()
-            result = self.run_episode(goal, epsilon, explore=True, collect=True,
-                                      start_joints=self._start_joints())
-            self._remember_failure(goal, result.success)
-            # The whole episode enters replay only once it is complete: an arm failure
-            # mid-episode (an exception above) leaves no partial episode behind.
-            steps = len(result.transitions["reward"])
-            self.buffer.add_batch(**result.transitions, t=np.arange(steps),
-                                  T=np.full(steps, steps))
-            if self.config.ddpg.normalize_inputs:
-                t = result.transitions
-                self.agent.update_normalizer(
-                    self.task.observation(t["state"], t["goal"], t["epsilon"]))
-            successes += result.success
-            self.env_steps += result.steps
+        with thread_affinity(self.rollout_cpus):  # the updates below use every CPU
+            for _ in range(cfg.episodes_per_epoch):
+                goal = self._training_goal()
+                result = self.run_episode(goal, epsilon, explore=True, collect=True,
+                                          start_joints=self._start_joints())
+                self._remember_failure(goal, result.success)
+                # The whole episode enters replay only once it is complete: an arm failure
+                # mid-episode (an exception above) leaves no partial episode behind.
+                steps = len(result.transitions["reward"])
+                self.buffer.add_batch(**result.transitions, t=np.arange(steps),
+                                      T=np.full(steps, steps))
+                if self.config.ddpg.normalize_inputs:
+                    t = result.transitions
+                    self.agent.update_normalizer(
+                        self.task.observation(t["state"], t["goal"], t["epsilon"]))
+                successes += result.success
+                self.env_steps += result.steps
         stats = self.agent.train(self._sample, self.config.ddpg.updates_per_epoch)
         eval_success: float | str = ""
         eval_pos = eval_orient = ""
