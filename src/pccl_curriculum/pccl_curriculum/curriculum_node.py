@@ -31,6 +31,7 @@ from dataclasses import fields
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64, Float64MultiArray, Int64, MultiArrayDimension
@@ -45,6 +46,7 @@ from pccl_msgs_py.contract import (
 )
 from pccl_msgs_py.params import InvalidParameterError, declare_config, describe_config
 from pccl_msgs_py.qos import LATCHED_QOS
+from pccl_msgs_py.spinning import make_executor, spin_until_shutdown
 
 NODE_NAME = "curriculum_node"
 INFO_EVERY_EPOCHS = 100
@@ -193,11 +195,18 @@ def main(args: Sequence[str] | None = None) -> int:
     node: CurriculumNode | None = None
     try:
         node = CurriculumNode()
-        rclpy.spin(node)
+        # Not rclpy.spin: its executor builds a wait set per spin, and a SIGINT that shuts
+        # the context down between two spins made it raise RCLError (seen in 3 of 3 test
+        # passes of the ROS tests under load); this loop checks rclpy.ok before each spin.
+        spin_until_shutdown(make_executor(node))
     except CurriculumConfigError:
         return 1  # already logged by the node, naming the parameter
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:  # rclpy's own error type has no public name
+        if rclpy.ok():
+            raise
+        # the context was shut down (SIGINT/SIGTERM) while the executor was waiting
     finally:
         if node is not None:
             node.destroy_node()
