@@ -219,9 +219,10 @@ def decode_joint_state(raw: bytes) -> JointStateFields:
             return JointStateFields(stamp_ns, frame_id, names, position, velocity, effort)
         except (struct.error, IndexError, ValueError):
             pass  # let rclpy's deserializer decide (and word the error)
+    from pccl_msgs_py.conversions import stamp_to_ns  # rclpy types: only off the fast path
+
     msg = _deserialize(raw, "sensor_msgs/JointState")
-    return JointStateFields(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                            msg.header.frame_id, tuple(msg.name),
+    return JointStateFields(stamp_to_ns(msg.header.stamp), msg.header.frame_id, tuple(msg.name),
                             np.asarray(msg.position, dtype=np.float64),
                             np.asarray(msg.velocity, dtype=np.float64),
                             np.asarray(msg.effort, dtype=np.float64))
@@ -240,10 +241,12 @@ def decode_pose(raw: bytes) -> PoseFields:
                 return PoseFields(stamp_ns, frame_id, values)
         except (struct.error, IndexError, ValueError):
             pass
+    from pccl_msgs_py.conversions import stamp_to_ns  # rclpy types: only off the fast path
+
     msg = _deserialize(raw, "geometry_msgs/PoseStamped")
     p, o = msg.pose.position, msg.pose.orientation
-    return PoseFields(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                      msg.header.frame_id, (p.x, p.y, p.z, o.x, o.y, o.z, o.w))
+    return PoseFields(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                      (p.x, p.y, p.z, o.x, o.y, o.z, o.w))
 
 
 def _deserialize(raw: bytes, type_name: str):
