@@ -45,13 +45,14 @@ def descent_reaches(kinematics, task, joints: np.ndarray, desired7: np.ndarray,
     from pccl_sim_bridge.goal_sampler import couple_wrist
 
     coupled = task.config.wrist_coupling
+    rule = task.config.wrist_coupling_rule
     driven = [0, 1, 2, 4, 5] if coupled else list(range(6))
     goal_vec = task.encode_pose(desired7)
     padding = np.zeros(task.state_dim - task.goal_dim)
 
     def arm_joints(q: np.ndarray) -> np.ndarray:
         q = np.clip(q, POSITION_LIMITS[:, 0], POSITION_LIMITS[:, 1])
-        return couple_wrist(q) if coupled else q
+        return couple_wrist(q, rule=rule) if coupled else q
 
     def tool7(q: np.ndarray) -> np.ndarray:
         pose = kinematics.fk(arm_joints(q))
@@ -84,11 +85,12 @@ def branch_crossings(joints: np.ndarray) -> int:
     return int(np.count_nonzero(np.diff(sides)))
 
 
-def wrist_lag(joints: np.ndarray) -> np.ndarray:
-    """(n,) rad: how far wrist_1 is from the coupled angle of each joint vector (n, 6)."""
-    from pccl_sim_bridge.goal_sampler import paper_wrist_1
+def wrist_lag(joints: np.ndarray, rule: str = "paper") -> np.ndarray:
+    """(n,) rad: how far wrist_1 is from the coupled angle (coupling ``rule``) of each
+    joint vector (n, 6)."""
+    from pccl_sim_bridge.goal_sampler import coupled_wrist_1
 
-    return np.abs(joints[:, 3] - paper_wrist_1(joints[:, 1], joints[:, 2]))
+    return np.abs(joints[:, 3] - coupled_wrist_1(joints[:, 1], joints[:, 2], rule))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -142,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
         if policy.config.task.wrist_coupling:
             path = np.array([r.next_state.joint_positions for r in records])
             chatter.append(branch_crossings(path))
-            lags.append(float(wrist_lag(path).max()))
+            lags.append(float(wrist_lag(path, task.config.wrist_coupling_rule).max()))
         joints = np.array([r.next_state.joint_positions for r in records[-args.window:]])
         errors = tuple(float(d) for d in task.distances(records[-1].achieved7, desired7))
         motion = float(np.abs(joints - joints[-1]).max()) if len(joints) > 1 else np.inf
@@ -170,8 +172,11 @@ def main(argv: list[str] | None = None) -> int:
         rescued = sum(1 for row in rows if row[2])
         print(f"| {label} | {len(rows)} | {rescued} | {median(rows, 0)} | {median(rows, 1)} |")
     if policy.config.goals.wrist_coupling:
-        print(f"\nGoals on the coupling's first branch (|pi/2 + shoulder_lift| + elbow >= pi, "
-              f"wrist_1 = -pi - shoulder_lift): {first_branch[0]}, reached {first_branch[1]}.")
+        rule = policy.config.goals.wrist_coupling_rule
+        where = ("on the coupling's first branch" if rule == "paper" else
+                 "where the paper's coupling would take its first branch (this run: 'planar')")
+        print(f"\nGoals {where} (|pi/2 + shoulder_lift| + elbow >= pi): {first_branch[0]}, "
+              f"reached {first_branch[1]}.")
     if chatter:
         chattered = [lag for n, lag in zip(chatter, lags, strict=True) if n >= 2]
         over_those = f"{statistics.median(chattered):.2f} rad" if chattered else "-"

@@ -211,9 +211,16 @@ class ExperimentConfig:
                               "coupled arm cannot reach uncoupled goals (turn both off, or "
                               "only task.wrist_coupling to drive all six joints towards the "
                               "paper's goals)")
-        if self.train.first_branch_goal_fraction > 0 and not self.goals.wrist_coupling:
-            raise ConfigError("train.first_branch_goal_fraction needs goals.wrist_coupling: "
-                              "without the coupling no goal is on its first branch")
+        if (self.task.wrist_coupling and self.goals.wrist_coupling
+                and self.task.wrist_coupling_rule != self.goals.wrist_coupling_rule):
+            raise ConfigError(f"task.wrist_coupling_rule '{self.task.wrist_coupling_rule}' and "
+                              f"goals.wrist_coupling_rule '{self.goals.wrist_coupling_rule}' "
+                              "differ: the arm could not reach its own goals (set both)")
+        if self.train.first_branch_goal_fraction > 0 and not (
+                self.goals.wrist_coupling and self.goals.wrist_coupling_rule == "paper"):
+            raise ConfigError("train.first_branch_goal_fraction needs goals.wrist_coupling "
+                              "with goals.wrist_coupling_rule 'paper': only the paper's "
+                              "coupling has a first branch")
         if self.task.step_scaling == "goal_distance" and self.replay.her_strategy != "none":
             raise ConfigError("task.step_scaling 'goal_distance' cannot be combined with "
                               f"replay.her_strategy '{self.replay.her_strategy}': the step an "

@@ -81,6 +81,7 @@ class Grid:
 _PRECISE_INPUTS = ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                    "task.goal_error_units=direction")
 _PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
+_PLANAR_WRIST = ("task.wrist_coupling_rule=planar", "goals.wrist_coupling_rule=planar")
 PRESET_ROWS = {"precise": "precise-gain-0.25+log-reward"}
 """The ablation row each train preset was chosen from (a test keeps the two identical)."""
 
@@ -180,6 +181,19 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-0.25+log-reward+first-branch-0.2+wrist-full": (
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           "train.first_branch_goal_fraction=0.2", "task.wrist_catch_up=full")),
+    # The coupling without the paper's jump (goal_sampler.WRIST_COUPLING_RULES): most of the
+    # preset's failures are goals on, or paths across, the paper rule's first branch.
+    "precise-gain-0.25+log-reward+planar-wrist": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST)),
+    "precise-gain-0.25+log-reward+planar-wrist+random-start-0.5": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "train.random_start_fraction=0.5")),
+    "sparse-precise-gain-0.25+planar-wrist": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST)),
+    "sparse-precise-gain-0.25+planar-wrist+random-start-0.5": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
+                           "train.random_start_fraction=0.5")),
     "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),

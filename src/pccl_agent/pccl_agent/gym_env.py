@@ -66,6 +66,8 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
         encoding: orientation in observation and goals, 'rpy' (paper) or 'quat'.
         orientation_distance: 'geodesic' or 'euler' (see TaskConfig).
         wrist_coupling: wrist_1 follows shoulder_lift and elbow (the paper's default).
+        wrist_coupling_rule: 'paper' (the paper's equation) or 'planar' (no jump; see
+            goal_sampler.WRIST_COUPLING_RULES); the goals use the same rule.
         position_noise_std: Gaussian noise on reported joint angles (rad).
         goal_config: goal sampling box etc.; default GoalSamplerConfig (coupling as above).
         step_scaling: 'fixed' (the paper: an action of 1 is pi/6 rad) or 'goal_distance'
@@ -81,6 +83,7 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
                  orientation_distance: str = "geodesic", wrist_coupling: bool = True,
                  position_noise_std: float = 0.0,
                  goal_config: GoalSamplerConfig | None = None,
+                 wrist_coupling_rule: str = "paper",
                  step_scaling: str = "fixed",
                  render_mode: str | None = None) -> None:
         if render_mode is not None:
@@ -88,10 +91,14 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
                              f"got {render_mode!r}")
         self.task = ReachTask(TaskConfig(
             reward=reward, encoding=encoding, orientation_distance=orientation_distance,
-            max_steps=max_steps, wrist_coupling=wrist_coupling, step_scaling=step_scaling))
-        goal_config = goal_config or GoalSamplerConfig(wrist_coupling=wrist_coupling)
+            max_steps=max_steps, wrist_coupling=wrist_coupling, step_scaling=step_scaling,
+            wrist_coupling_rule=wrist_coupling_rule))
+        goal_config = goal_config or GoalSamplerConfig(wrist_coupling=wrist_coupling,
+                                                       wrist_coupling_rule=wrist_coupling_rule)
         if goal_config.wrist_coupling != wrist_coupling:
             raise ValueError("goal_config.wrist_coupling and wrist_coupling must agree")
+        if wrist_coupling and goal_config.wrist_coupling_rule != wrist_coupling_rule:
+            raise ValueError("goal_config.wrist_coupling_rule and wrist_coupling_rule must agree")
         self.epsilon = epsilon
         kinematics = UR5eKinematics()
         self.arm = InProcessArm(SimConfig(mode=arm_mode, position_noise_std=position_noise_std),
@@ -125,7 +132,8 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
                    epsilon=config.final_precision if epsilon is None else epsilon,
                    arm_mode=config.train.arm_mode, max_steps=task.max_steps,
                    encoding=task.encoding, orientation_distance=task.orientation_distance,
-                   wrist_coupling=task.wrist_coupling, goal_config=config.goals, **kwargs)
+                   wrist_coupling=task.wrist_coupling, goal_config=config.goals,
+                   wrist_coupling_rule=task.wrist_coupling_rule, **kwargs)
 
     def _goal_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         pos = np.full(3, POSITION_BOUND)

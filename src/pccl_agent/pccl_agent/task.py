@@ -21,7 +21,7 @@ from pccl_agent.rotations import (
 )
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import MAX_STEP_RAD, NUM_JOINTS, POSITION_LIMITS
-from pccl_sim_bridge.goal_sampler import paper_wrist_1
+from pccl_sim_bridge.goal_sampler import WRIST_COUPLING_RULES, coupled_wrist_1
 
 REWARDS = ("dense", "sparse")
 ORIENTATION_DISTANCES = ("geodesic", "euler")
@@ -60,6 +60,10 @@ class TaskConfig:
     """Steps per episode; an episode also ends at the first success."""
     wrist_coupling: bool = True
     """wrist_1 follows shoulder_lift and elbow (the paper's action equation)."""
+    wrist_coupling_rule: str = "paper"
+    """Which coupling (goal_sampler.WRIST_COUPLING_RULES): 'paper', the paper's equation
+    with its jump between two branches, or 'planar', wrist_1 = -shoulder_lift - elbow
+    everywhere (the tool roll fixed, no jump). goals.wrist_coupling_rule must match."""
     action_scale: float = MAX_STEP_RAD
     """Joint change (rad) of an action of 1; the paper's pi/6."""
     goal_error_features: bool = False
@@ -125,6 +129,9 @@ class TaskConfig:
         if self.goal_error_units not in GOAL_ERROR_UNITS:
             raise ValueError(f"goal_error_units must be one of {GOAL_ERROR_UNITS}, "
                              f"got '{self.goal_error_units}'")
+        if self.wrist_coupling_rule not in WRIST_COUPLING_RULES:
+            raise ValueError(f"wrist_coupling_rule must be one of {WRIST_COUPLING_RULES}, "
+                             f"got '{self.wrist_coupling_rule}'")
         if self.wrist_catch_up not in WRIST_CATCH_UPS:
             raise ValueError(f"wrist_catch_up must be one of {WRIST_CATCH_UPS}, "
                              f"got '{self.wrist_catch_up}'")
@@ -307,7 +314,8 @@ class ReachTask:
         if self.config.wrist_coupling:
             lift = min(max(joints[1] + increment[1], _LIMITS[1][0]), _LIMITS[1][1])
             elbow = min(max(joints[2] + increment[2], _LIMITS[2][0]), _LIMITS[2][1])
-            wrist = min(max(paper_wrist_1(lift, elbow), _LIMITS[3][0]), _LIMITS[3][1])
+            wrist = min(max(coupled_wrist_1(lift, elbow, self.config.wrist_coupling_rule),
+                            _LIMITS[3][0]), _LIMITS[3][1])
             catch_up = scale if self.config.wrist_catch_up == "step" else self.config.action_scale
             increment[3] = min(max(wrist - joints[3], -catch_up), catch_up)
         return increment

@@ -56,10 +56,37 @@ def on_first_branch(joints: np.ndarray) -> bool | np.ndarray:
     return bool(out) if out.ndim == 0 else out
 
 
-def couple_wrist(q: np.ndarray, limits: np.ndarray = POSITION_LIMITS) -> np.ndarray:
-    """``q`` (..., 6) with wrist_1 set by the paper's coupling, clamped to its limits."""
+WRIST_COUPLING_RULES = ("paper", "planar")
+"""How a coupled wrist_1 follows shoulder_lift and elbow: 'paper' is the paper's action
+equation (two branches, see ``paper_wrist_1``); 'planar' is its second branch everywhere,
+wrist_1 = -shoulder_lift - elbow, which keeps the wrist_1 axis, and so the tool roll, fixed
+as the paper's text describes ("always vertical to the ground") and has no jump."""
+
+
+def planar_wrist_1(shoulder_lift: float | np.ndarray, elbow: float | np.ndarray
+                   ) -> float | np.ndarray:
+    """wrist_1 that keeps shoulder_lift + elbow + wrist_1 = 0 (the 'planar' rule)."""
+    if np.ndim(shoulder_lift) == 0 and np.ndim(elbow) == 0:  # per-step path: plain floats
+        return -float(elbow) - float(shoulder_lift)
+    return -np.asarray(elbow, dtype=np.float64) - np.asarray(shoulder_lift, dtype=np.float64)
+
+
+def coupled_wrist_1(shoulder_lift: float | np.ndarray, elbow: float | np.ndarray,
+                    rule: str = "paper") -> float | np.ndarray:
+    """wrist_1 of the coupling ``rule`` (one of WRIST_COUPLING_RULES), before clamping."""
+    if rule == "paper":
+        return paper_wrist_1(shoulder_lift, elbow)
+    if rule == "planar":
+        return planar_wrist_1(shoulder_lift, elbow)
+    raise ValueError(f"wrist coupling rule must be one of {WRIST_COUPLING_RULES}, got '{rule}'")
+
+
+def couple_wrist(q: np.ndarray, limits: np.ndarray = POSITION_LIMITS,
+                 rule: str = "paper") -> np.ndarray:
+    """``q`` (..., 6) with wrist_1 set by the coupling ``rule``, clamped to its limits."""
     q = np.array(q, dtype=np.float64, copy=True)
-    q[..., 3] = np.clip(paper_wrist_1(q[..., 1], q[..., 2]), limits[3, 0], limits[3, 1])
+    q[..., 3] = np.clip(coupled_wrist_1(q[..., 1], q[..., 2], rule), limits[3, 0],
+                        limits[3, 1])
     return q
 
 
@@ -73,6 +100,9 @@ class GoalSamplerConfig:
     """Upper bound of the uniform joint-angle box (rad), JOINT_NAMES order."""
     wrist_coupling: bool = True
     """Set wrist_1 from shoulder_lift and elbow as the paper's action equation does."""
+    wrist_coupling_rule: str = "paper"
+    """Which coupling sets wrist_1 (WRIST_COUPLING_RULES): 'paper' or 'planar'. The
+    agent's task.wrist_coupling_rule must match it."""
     table_height: float = 0.0
     """Height of the table plane in base_link (m); the robot stands on it."""
     min_clearance: float = 0.05
@@ -95,6 +125,9 @@ class GoalSamplerConfig:
             raise ValueError("table_height and min_clearance must be finite")
         if self.max_tries < 1:
             raise ValueError(f"max_tries must be >= 1, got {self.max_tries}")
+        if self.wrist_coupling_rule not in WRIST_COUPLING_RULES:
+            raise ValueError(f"wrist_coupling_rule must be one of {WRIST_COUPLING_RULES}, "
+                             f"got '{self.wrist_coupling_rule}'")
 
 
 @dataclass(frozen=True)
@@ -131,7 +164,7 @@ class GoalSampler:
         for _ in range(self.config.max_tries):
             q = self.rng.uniform(self._lower, self._upper)
             if self.config.wrist_coupling:
-                q = couple_wrist(q)
+                q = couple_wrist(q, rule=self.config.wrist_coupling_rule)
             if (accept is None or accept(q)) and self.is_valid(q):
                 pose = self.kinematics.fk(q)
                 return Goal(q, pose.position, pose.quat_xyzw)
