@@ -191,6 +191,13 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                           *_PLANAR_WRIST, "train.random_start_fraction=0.5")),
     "sparse-precise-gain-0.25+planar-wrist": (
         "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST)),
+    # Sparse reaches e_m only at 5/6 of the run under the paper's decay: a shorter one
+    # (absolute epochs, not scaled with --epochs) and the success-driven one.
+    "sparse-precise-gain-0.25+planar-wrist+decay-500": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
+                           "curriculum.decay_epochs=500")),
+    "sparse-precise-gain-0.25+planar-wrist+adaptive": (
+        "sparse", "adaptive", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST)),
     "sparse-precise-gain-0.25+planar-wrist+random-start-0.5": (
         "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
                            "train.random_start_fraction=0.5")),
