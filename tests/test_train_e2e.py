@@ -210,6 +210,8 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
     assert precise.task.goal_error_features and precise.task.goal_error_units == "direction"
     assert precise.task.step_gain == 0.25 and precise.curriculum.em == 0.02
     assert precise.task.dense_shape == "log"
+    assert precise.task.wrist_coupling_rule == precise.goals.wrist_coupling_rule == "planar"
+    assert precise.train.epochs == 1500 and precise.curriculum.decay_epochs == 500
     assert precise.curriculum.e0 == 0.15  # the paper's dense start stays
     paper = train.resolve_config(train.build_parser().parse_args([]))
     assert paper.task.step_scaling == "fixed" and paper.curriculum.em == 0.05
@@ -223,16 +225,23 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
     via_set = train.resolve_config(train.build_parser().parse_args(
         [arg for item in preset_set_items("precise") for arg in ("--set", item)]))
     assert via_set.to_dict() == precise.to_dict()
-    from pccl_agent.experiments import ABLATIONS, PRESET_ROWS
+    from pccl_agent.config import PRESET_EPOCHS
+    from pccl_agent.experiments import ABLATIONS, PRESET_ROWS, RunSpec
 
     for preset, row in PRESET_ROWS.items():
         reward, curriculum, sets = ABLATIONS[row]
         assert (reward, curriculum) == ("dense", "pccl")
+        # The row as the experiment runner trains it at the preset's budget (which also
+        # scales the curriculum's decay), against the preset with the same seed and run dir.
+        spec = RunSpec(row, reward, curriculum, seed=0, epochs=PRESET_EPOCHS, eval_every=50,
+                       sets=sets)
         from_row = train.resolve_config(train.build_parser().parse_args(
-            [arg for item in sets for arg in ("--set", item)]))
+            spec.train_args(tmp_path / "run")))
         from_preset = train.resolve_config(train.build_parser().parse_args(
-            ["--preset", preset]))
+            ["--preset", preset, "--transport", "inproc", "--seed", "0", "--eval-every", "50",
+             "--run-dir", str(tmp_path / "run"), "--no-progress"]))  # no epochs, no decay
         assert from_row.to_dict() == from_preset.to_dict(), row
+        assert from_preset.train.epochs == PRESET_EPOCHS
     assert set(PRESETS) == {"paper", "precise"}
     with pytest.raises(ConfigError, match="unknown preset"):
         preset_overrides("fastest")

@@ -40,8 +40,10 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "precise": {
         "task": {"step_scaling": "goal_distance", "step_gain": 0.25,
                  "goal_error_features": True, "goal_error_units": "direction",
-                 "dense_shape": "log"},
-        "curriculum": {"em": 0.02},
+                 "dense_shape": "log", "wrist_coupling_rule": "planar"},
+        "goals": {"wrist_coupling_rule": "planar"},
+        "curriculum": {"em": 0.02, "decay_epochs": 500},
+        "train": {"epochs": 1500},
     },
 }
 """Named starting points for ``train --preset``: 'paper' is the paper's recipe (the
@@ -49,11 +51,17 @@ defaults); 'precise' is the best combination of the ablation table for fine reac
 fine-motion steps near the goal (gain 0.25: a lower gain leaves the policy's resting points
 closer to the goal; 1.5, 0.5 and 0.25 measured), scale-free goal-error inputs, the
 log-distance dense penalty (steeper near the goal: 0.87-0.93 at 2 cm over the last third
-of three 1500-epoch seeds, against 0.55-0.87 with the paper's linear one) and the
-curriculum tightening to 2 cm / 0.02 rad: the ablation row
-``precise-gain-0.25+log-reward`` (docs/results/README.md, docs/benchmarks.md section 11).
-Left out, measured worse: epsilon relabelling, input normalization, e_m = 0.01 and a free
-wrist_1."""
+of three 1500-epoch seeds, against 0.55-0.87 with the paper's linear one), the planar wrist
+coupling (no jump for the coupled arm to chatter across: 894 of 900 goals reached at 2 cm
+over three seeds, against 822 with the paper's rule) and the curriculum tightening to
+2 cm / 0.02 rad over 500 of 1500 epochs, the budget it was measured at: the ablation row
+``precise-gain-0.25+log-reward+planar-wrist`` at ``--epochs 1500``
+(docs/results/README.md, docs/benchmarks.md section 11). Left out, measured worse or no
+better: epsilon relabelling, input normalization, e_m = 0.01, a free wrist_1, first-branch
+goals, random starts and failed-goal retries."""
+
+PRESET_EPOCHS = 1500
+"""The run length each non-paper preset was measured at (its ablation row's ``--epochs``)."""
 
 
 def preset_overrides(name: str) -> dict[str, dict[str, Any]]:

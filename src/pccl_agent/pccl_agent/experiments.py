@@ -82,7 +82,7 @@ _PRECISE_INPUTS = ("task.step_scaling=goal_distance", "task.goal_error_features=
                    "task.goal_error_units=direction")
 _PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
 _PLANAR_WRIST = ("task.wrist_coupling_rule=planar", "goals.wrist_coupling_rule=planar")
-PRESET_ROWS = {"precise": "precise-gain-0.25+log-reward"}
+PRESET_ROWS = {"precise": "precise-gain-0.25+log-reward+planar-wrist"}
 """The ablation row each train preset was chosen from (a test keeps the two identical)."""
 
 ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {

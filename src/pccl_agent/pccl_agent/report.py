@@ -323,6 +323,7 @@ def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:
 
 
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
+    from pccl_agent.config import PRESET_EPOCHS
     from pccl_agent.experiments import ABLATIONS, PRESET_ROWS
 
     groups: dict[str, list[Run]] = {}
@@ -354,8 +355,9 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
               "each run's own, measured while other runs and test sessions shared the two "
               "cores, so it moves by up to ~2x with the load; compare learning by the ladder "
               "and env steps, and costs by `docs/benchmarks.md`.", ""]
-    presets = [f"`train --preset {preset}` is the row `{row}`"
-               for preset, row in PRESET_ROWS.items() if cells.get(row, {}).get("seeds")]
+    presets = [f"`train --preset {preset}` is the row `{row}` at {PRESET_EPOCHS} epochs"
+               for preset, row in PRESET_ROWS.items()
+               if cells.get(row, {}).get("seeds") and epochs == PRESET_EPOCHS]
     if presets:
         lines += ["; ".join(presets) + ".", ""]
     lines += runs_table(cells)
