@@ -296,6 +296,7 @@ class _Job:
         self.proc: subprocess.Popen | None = None
         self.failed: str | None = None
         self.log = None
+        self.started = time.monotonic()
 
     def advance(self) -> bool:
         """Start the next command if the current one ended; False once nothing is left."""
@@ -361,8 +362,9 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
                     status = f"FAILED ({job.failed})" if job.failed else "done"
                     if job.failed:
                         failures.append(f"{job.spec.name}: {job.failed}")
-                    print(f"  {status} {job.spec.name} ({time.monotonic() - t0:.0f} s)",
-                          flush=True)
+                    now = time.monotonic()
+                    print(f"  {status} {job.spec.name} ({now - job.started:.0f} s for this "
+                          f"run, {now - t0:.0f} s since the grid started)", flush=True)
             time.sleep(0.5)
     finally:
         for job in running:
