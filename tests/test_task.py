@@ -377,3 +377,19 @@ def test_full_wrist_catch_up_follows_the_coupling_at_the_full_step_near_the_goal
 def test_invalid_step_scaling_fields_are_named(field: str, value) -> None:
     with pytest.raises(ValueError, match=field):
         TaskConfig(**{field: value}).validate()
+
+
+def test_sparse_reward_does_not_read_the_dense_shape() -> None:
+    """`--preset precise --reward sparse` keeps dense_shape=log; it must change nothing."""
+    rng = np.random.default_rng(4)
+    n = 200
+    achieved = np.concatenate([rng.uniform(-0.1, 0.1, (n, 3)), random_quats(rng, n)], 1)
+    desired = achieved.copy()
+    desired[:, :3] += rng.normal(0, 0.03, (n, 3))
+    eps = rng.uniform(0.01, 0.15, n)
+    linear = ReachTask(TaskConfig(reward="sparse")).compute_reward(achieved, desired, eps)
+    log = ReachTask(TaskConfig(reward="sparse", dense_shape="log")).compute_reward(
+        achieved, desired, eps)
+    assert linear[1].any() and not linear[1].all()
+    np.testing.assert_array_equal(linear[0], log[0])
+    np.testing.assert_array_equal(linear[1], log[1])

@@ -242,6 +242,23 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
              "--run-dir", str(tmp_path / "run"), "--no-progress"]))  # no epochs, no decay
         assert from_row.to_dict() == from_preset.to_dict(), row
         assert from_preset.train.epochs == PRESET_EPOCHS
+    # With sparse reward the preset is the sparse row, decay scaled the same way (1250 of
+    # 1500 epochs); only the dense penalty's shape differs, which sparse reward never reads.
+    reward, curriculum, sets = ABLATIONS["sparse-precise-gain-0.25+planar-wrist"]
+    spec = RunSpec("sparse", reward, curriculum, seed=0, epochs=PRESET_EPOCHS, eval_every=50,
+                   sets=sets)
+    sparse_row = train.resolve_config(train.build_parser().parse_args(
+        spec.train_args(tmp_path / "run"))).to_dict()
+    sparse_preset = train.resolve_config(train.build_parser().parse_args(
+        ["--preset", "precise", "--reward", "sparse", "--transport", "inproc", "--seed", "0",
+         "--eval-every", "50", "--run-dir", str(tmp_path / "run"), "--no-progress"])).to_dict()
+    assert sparse_preset["curriculum"]["decay_epochs"] == 1250
+    assert sparse_preset["curriculum"]["e0"] == 0.25
+    assert sparse_preset["task"].pop("dense_shape") == "log"
+    assert sparse_row["task"].pop("dense_shape") == "linear"
+    assert sparse_row == sparse_preset
+    assert train.resolve_config(train.build_parser().parse_args(
+        ["--preset", "precise", "--decay-epochs", "700"])).curriculum.decay_epochs == 700
     assert set(PRESETS) == {"paper", "precise"}
     with pytest.raises(ConfigError, match="unknown preset"):
         preset_overrides("fastest")

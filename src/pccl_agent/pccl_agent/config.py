@@ -31,6 +31,16 @@ PAPER_CURRICULUM = {
 }
 """The paper's start precision and decay length per reward (alpha = 0.8 for both)."""
 
+PAPER_EPOCHS = 3000
+"""The paper's run length (Table I)."""
+
+
+def scaled_decay_epochs(reward: str, epochs: int) -> int:
+    """The paper's decay length for ``reward`` scaled to a run of ``epochs`` (dense
+    1000 -> epochs/3, sparse 2500 -> 5 epochs/6), so a shortened run keeps the schedule's
+    shape: how the experiment runner and the presets shorten the paper's protocol."""
+    return max(1, round(PAPER_CURRICULUM[reward]["decay_epochs"] * epochs / PAPER_EPOCHS))
+
 DEFAULT_FINAL_PRECISION = ScheduleConfig().em
 """e_m, which the paper does not state: 5 cm / 0.05 rad (2.9 deg), FetchReach's threshold.
 Results are always reported on the ladder 0.01/0.02/0.05/0.10 besides e_m."""
@@ -42,7 +52,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
                  "goal_error_features": True, "goal_error_units": "direction",
                  "dense_shape": "log", "wrist_coupling_rule": "planar"},
         "goals": {"wrist_coupling_rule": "planar"},
-        "curriculum": {"em": 0.02, "decay_epochs": 500},
+        "curriculum": {"em": 0.02},
         "train": {"epochs": 1500},
     },
 }
@@ -54,9 +64,11 @@ log-distance dense penalty (steeper near the goal: 0.87-0.93 at 2 cm over the la
 of three 1500-epoch seeds, against 0.55-0.87 with the paper's linear one), the planar wrist
 coupling (no jump for the coupled arm to chatter across: 894 of 900 goals reached at 2 cm
 over three seeds, against 822 with the paper's rule) and the curriculum tightening to
-2 cm / 0.02 rad over 500 of 1500 epochs, the budget it was measured at: the ablation row
-``precise-gain-0.25+log-reward+planar-wrist`` at ``--epochs 1500``
-(docs/results/README.md, docs/benchmarks.md section 11). Left out, measured worse or no
+2 cm / 0.02 rad in 1500 epochs, the budget it was measured at, with the paper's decay
+scaled to it (``scaled_decay_epochs``: 500 epochs dense, 1250 sparse): the ablation rows
+``precise-gain-0.25+log-reward+planar-wrist`` and ``sparse-precise-gain-0.25+planar-wrist``
+at ``--epochs 1500`` (docs/results/README.md, docs/benchmarks.md section 11; the log
+penalty does not touch sparse reward). Left out, measured worse or no
 better: epsilon relabelling, input normalization, e_m = 0.01, a free wrist_1, first-branch
 goals, random starts and failed-goal retries."""
 
@@ -64,17 +76,27 @@ PRESET_EPOCHS = 1500
 """The run length each non-paper preset was measured at (its ablation row's ``--epochs``)."""
 
 
-def preset_overrides(name: str) -> dict[str, dict[str, Any]]:
-    """A copy of the overrides of preset ``name``; ConfigError naming the known ones."""
+def preset_overrides(name: str, reward: str = "dense") -> dict[str, dict[str, Any]]:
+    """A copy of the overrides of preset ``name`` for ``reward``; ConfigError naming the
+    known ones. A preset that shortens the run also shortens the paper's decay for that
+    reward (``scaled_decay_epochs``) unless it sets the decay itself."""
     if name not in PRESETS:
         raise ConfigError(f"unknown preset '{name}'; known: {sorted(PRESETS)}")
-    return {section: dict(fields) for section, fields in PRESETS[name].items()}
+    out = {section: dict(fields) for section, fields in PRESETS[name].items()}
+    epochs = out.get("train", {}).get("epochs")
+    curriculum = out.setdefault("curriculum", {})
+    if epochs is not None and "decay_epochs" not in curriculum and reward in PAPER_CURRICULUM:
+        curriculum["decay_epochs"] = scaled_decay_epochs(reward, epochs)
+    if not curriculum:
+        del out["curriculum"]
+    return out
 
 
-def preset_set_items(name: str) -> tuple[str, ...]:
-    """Preset ``name`` as ``--set SECTION.FIELD=VALUE`` items (YAML-typed values)."""
+def preset_set_items(name: str, reward: str = "dense") -> tuple[str, ...]:
+    """Preset ``name`` for ``reward`` as ``--set SECTION.FIELD=VALUE`` items (YAML-typed
+    values)."""
     return tuple(f"{section}.{field}={yaml.safe_dump(value).splitlines()[0]}"
-                 for section, fields in preset_overrides(name).items()
+                 for section, fields in preset_overrides(name, reward).items()
                  for field, value in fields.items())
 
 

@@ -25,9 +25,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pccl_agent.config import PAPER_CURRICULUM
+from pccl_agent.config import PAPER_EPOCHS, scaled_decay_epochs
 
-PAPER_EPOCHS = 3000
 METHODS = {"ddpg": "none", "pccl": "pccl"}
 """Method -> ``train --curriculum``: the multi-goal DDPG baseline at fixed e_m, and PCCL."""
 REWARDS = ("dense", "sparse")
@@ -59,8 +58,7 @@ class RunSpec:
         return f"{self.group.replace('/', '-')}-s{self.seed}"
 
     def train_args(self, run_dir: Path) -> list[str]:
-        curriculum = PAPER_CURRICULUM[self.reward]
-        decay = max(1, round(curriculum["decay_epochs"] * self.epochs / PAPER_EPOCHS))
+        decay = scaled_decay_epochs(self.reward, self.epochs)
         args = ["--transport", "inproc", "--reward", self.reward,
                 "--curriculum", self.curriculum, "--seed", str(self.seed),
                 "--epochs", str(self.epochs), "--eval-every", str(self.eval_every),

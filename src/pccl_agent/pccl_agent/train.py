@@ -135,7 +135,7 @@ def resolve_config(args: argparse.Namespace) -> ExperimentConfig:
                                                                                   "dense"))
     config = ExperimentConfig()
     apply_overrides(config, {"curriculum": paper_defaults_for(reward)})
-    apply_overrides(config, preset_overrides(args.preset))
+    apply_overrides(config, preset_overrides(args.preset, reward))
     apply_overrides(config, file_cfg)
     apply_overrides(config, flag_cfg)
     return config.validate()
