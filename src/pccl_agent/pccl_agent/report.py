@@ -322,6 +322,37 @@ def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:
     return [*lines, ""]
 
 
+PRECISION_TARGETS = {"dense": 0.99, "sparse": 0.95}
+"""Success at 2 cm / 0.02 rad asked of the best recipe per reward (the precise-reaching
+issue), within the paper's 3000 epochs and 30 minutes of training here."""
+TARGET_RUNG = "0.02"
+TARGET_WALL_S = 30 * 60
+
+
+def _precision_targets(cells: dict[str, dict], rewards: dict[str, str]) -> list[str]:
+    """One line per reward: the row with the best mean success at 2 cm (at least two
+    seeds, so one lucky seed is not the best row), against the target."""
+    out = []
+    for reward, target in PRECISION_TARGETS.items():
+        rows = [(c["ladder_kinematic"][TARGET_RUNG]["mean"], g) for g, c in cells.items()
+                if rewards[g] == reward and len(c["seeds"]) >= 2]
+        if not rows:
+            continue
+        best, group = max(rows)
+        cell = cells[group]
+        wall = cell["wall_s"]["mean"]
+        epochs = max(cell["epochs"])
+        # Success rates are counts over 100 goals: compare them as such, not as floats
+        # (the mean of 0.99, 0.98 and 1.00 is 0.98999... in binary).
+        met = best >= target - 1e-9 and wall < TARGET_WALL_S and epochs <= 3000
+        out.append(f"- {reward}: target >= {target:.2f} at {TARGET_RUNG} in <= 3000 epochs and "
+                   f"< 30 min of training; best row over >= 2 seeds `{group}`: "
+                   f"{fmt_ms(cell['ladder_kinematic'][TARGET_RUNG], 2)} "
+                   f"(n={len(cell['seeds'])}), {epochs} epochs, {fmt_duration(wall)} mean "
+                   f"training wall time: **{'met' if met else 'not met'}**.")
+    return ["Precision targets (computed from the rows above):", "", *out, ""] if out else []
+
+
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
     from pccl_agent.config import PRESET_EPOCHS
     from pccl_agent.experiments import ABLATIONS, PRESET_ROWS
@@ -355,6 +386,7 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
               "each run's own, measured while other runs and test sessions shared the two "
               "cores, so it moves by up to ~2x with the load; compare learning by the ladder "
               "and env steps, and costs by `docs/benchmarks.md`.", ""]
+    lines += _precision_targets(cells, {g: groups[g][0].reward for g in cells})
     presets = [f"`train --preset {preset}` is the row `{row}` at {PRESET_EPOCHS} epochs"
                for preset, row in PRESET_ROWS.items()
                if cells.get(row, {}).get("seeds") and epochs == PRESET_EPOCHS]
