@@ -166,3 +166,64 @@ def test_the_gym_env_carries_the_rule() -> None:
     assert env.goal_sampler.config.wrist_coupling_rule == "planar"
     with pytest.raises(ValueError, match="wrist_coupling_rule must agree"):
         PcclReachEnv(wrist_coupling_rule="planar", goal_config=GoalSamplerConfig())
+
+
+# -- serve: goals a planar-coupled arm cannot reach are refused before the arm moves -------
+def test_the_planar_arm_keeps_the_tool_axis_horizontal() -> None:
+    """What the validator's tool-axis rule rests on, over goals from the planar sampler."""
+    from pccl_agent.goal_validation import tool_axis_tilt
+
+    sampler = GoalSampler(GoalSamplerConfig(wrist_coupling_rule="planar"), seed=7)
+    tilts = [tool_axis_tilt(sampler.sample().quat_xyzw) for _ in range(200)]
+    assert max(tilts) < 1e-9
+    paper = GoalSampler(GoalSamplerConfig(), seed=7)
+    goals = [paper.sample() for _ in range(400)]
+    first = [tool_axis_tilt(g.quat_xyzw) for g in goals if on_first_branch(g.joint_positions)]
+    assert first and max(first) > 0.1  # the paper's first branch tilts it: no such rule there
+
+
+def test_a_tilted_goal_is_refused_with_the_reason_and_a_level_one_accepted() -> None:
+    import pinocchio as pin
+
+    from pccl_agent.goal_validation import GoalValidator, WorkspaceConfig, tool_axis_tilt
+
+    goal = GoalSampler(GoalSamplerConfig(wrist_coupling_rule="planar"), seed=3).sample()
+    validator = GoalValidator(WorkspaceConfig(max_tool_axis_tilt=0.02))
+    assert validator.check("base_link", goal.position, goal.quat_xyzw).ok
+    rotation = pin.Quaternion(goal.quat_xyzw[3], *goal.quat_xyzw[:3]).toRotationMatrix()
+    tool_z = rotation[:, 2]
+    axis = np.cross(tool_z, [0.0, 0.0, 1.0])  # horizontal, perpendicular to the tool axis
+    axis /= np.linalg.norm(axis)
+    for angle, accepted in ((0.01, True), (0.1, False)):
+        tilted = pin.AngleAxis(angle, axis).toRotationMatrix() @ rotation
+        quat = pin.Quaternion(tilted).coeffs()  # x, y, z, w
+        assert tool_axis_tilt(quat) == pytest.approx(angle, abs=1e-9)
+        verdict = validator.check("base_link", goal.position, quat)
+        assert verdict.ok == accepted
+        if not accepted:
+            assert "tilts 0.100 rad out of the horizontal plane" in verdict.reason
+    # Without the rule (the default) the tilted goal passes the workspace checks.
+    assert GoalValidator(WorkspaceConfig(), envelope=validator.envelope).check(
+        "base_link", goal.position, quat).ok
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan")])
+def test_an_invalid_tilt_bound_is_refused(bad: float) -> None:
+    from pccl_agent.goal_validation import WorkspaceConfig
+
+    with pytest.raises(ValueError, match="max_tool_axis_tilt"):
+        WorkspaceConfig(max_tool_axis_tilt=bad).validate()
+
+
+def test_serve_bounds_the_tilt_by_epsilon_only_for_a_planar_policy() -> None:
+    from pccl_agent import serve
+
+    args = serve.build_parser().parse_args(["--checkpoint", "x", "--epsilon", "0.03"])
+    planar = ExperimentConfig()
+    planar.task.wrist_coupling_rule = planar.goals.wrist_coupling_rule = "planar"
+    assert serve.resolve_workspace(args, planar.validate()).max_tool_axis_tilt == 0.03
+    assert serve.resolve_workspace(args, ExperimentConfig()).max_tool_axis_tilt == math.inf
+    free = ExperimentConfig()
+    free.task.wrist_coupling = False
+    free.goals.wrist_coupling_rule = "planar"
+    assert serve.resolve_workspace(args, free.validate()).max_tool_axis_tilt == math.inf

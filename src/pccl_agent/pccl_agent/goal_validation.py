@@ -27,9 +27,14 @@ checks, in order:
    - *box* (optional): the position must lie in ``[box_lower, box_upper]`` (x, y, z in
      base_link), a tighter cell a deployment may configure.
 
+   - *tool axis* (with ``max_tool_axis_tilt``): tool0's z axis may tilt at most that far
+     out of the horizontal plane. ``serve`` sets it to epsilon for a policy trained with the
+     planar wrist coupling, whose arm keeps that axis horizontal everywhere.
+
 Passing these checks is necessary, not sufficient: the shell ignores self-collision, and a
-policy trained with the wrist coupling reaches only orientations with the coupled wrist_1.
-Such a goal is still attempted and ends with the step budget exhausted (a WARN result).
+policy trained with the wrist coupling reaches only orientations with the coupled wrist_1
+(for the paper's rule no simple test exists: its first branch tilts the axis). Such a goal
+is still attempted and ends with the step budget exhausted (a WARN result).
 No MuJoCo and no ROS here; the kinematics are Pinocchio's.
 """
 
@@ -73,6 +78,11 @@ class WorkspaceConfig:
     """Largest accepted |norm - 1| of the orientation quaternion."""
     frame_id: str = BASE_FRAME
     """The only frame goals are accepted in."""
+    max_tool_axis_tilt: float = math.inf
+    """Largest angle (rad) tool0's z axis may tilt out of the horizontal plane. An arm with
+    the planar wrist coupling keeps that axis exactly horizontal, so a goal tilted by more
+    than epsilon is at least that far (geodesic angle) from every orientation it can reach:
+    ``serve`` sets this to its epsilon for such policies. inf = no check."""
 
     def validate(self) -> WorkspaceConfig:
         """Raise ValueError naming the first invalid field; returns self."""
@@ -98,6 +108,8 @@ class WorkspaceConfig:
                                  f"{upper.tolist()} on every axis")
         if not self.frame_id:
             raise ValueError("frame_id must not be empty")
+        if not self.max_tool_axis_tilt >= 0:  # also refuses NaN
+            raise ValueError(f"max_tool_axis_tilt must be >= 0, got {self.max_tool_axis_tilt}")
         return self
 
 
@@ -127,6 +139,13 @@ class GoalCheck:
         if not self.ok:
             raise ValueError(f"a refused goal has no pose: {self.reason}")
         return np.concatenate([self.position, self.quat_xyzw])
+
+
+def tool_axis_tilt(quat_xyzw: np.ndarray) -> float:
+    """Angle (rad) between tool0's z axis and the horizontal plane, for a unit quaternion:
+    asin of the axis's vertical component, R[2, 2] = 1 - 2 (x^2 + y^2)."""
+    x, y = float(quat_xyzw[0]), float(quat_xyzw[1])
+    return math.asin(min(1.0, abs(1.0 - 2.0 * (x * x + y * y))))
 
 
 def reach_envelope(kinematics: UR5eKinematics) -> ReachEnvelope:
@@ -238,6 +257,12 @@ class GoalValidator:
                                 f"table (z = {cfg.table_height:g} m) plus the "
                                 f"{cfg.min_clearance:g} m clearance: the tool points up too "
                                 "close to the table")
+        tilt = tool_axis_tilt(quat_xyzw)
+        if tilt > cfg.max_tool_axis_tilt + 1e-9:
+            problems.append(f"tool0's z axis tilts {tilt:.3f} rad out of the horizontal plane, "
+                            f"more than {cfg.max_tool_axis_tilt:g}: this policy's arm (planar "
+                            "wrist coupling) keeps that axis horizontal, so the orientation "
+                            "error could not get below the tilt")
         if self._box is not None:
             lower, upper = self._box
             if np.any(position < lower) or np.any(position > upper):

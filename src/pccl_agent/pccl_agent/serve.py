@@ -13,7 +13,9 @@ Goals. Frame ``base_link`` only: this stack does no TF lookups, so a pose in any
 is rejected (transform it first). Also rejected, before the arm is touched: NaN or inf
 values, a quaternion whose norm is off 1 by more than 1e-3, a position outside the arm's
 reach (a shell around the shoulder from the kinematics), tool0 or the wrist centre below
-the table plus clearance (defaults: the run's goal sampler), or outside an optional --box.
+the table plus clearance (defaults: the run's goal sampler), outside an optional --box, or,
+for a policy trained with the planar wrist coupling (its arm keeps tool0's z axis
+horizontal), with tool0's z axis tilted more than epsilon out of the horizontal plane.
 See ``pccl_agent.goal_validation``. Give every goal a distinct ``header.stamp``: results
 name their goal by it.
 
@@ -191,17 +193,31 @@ def resolve_settings(args: argparse.Namespace, config: ExperimentConfig) -> Serv
         reset_each_goal=args.reset_each_goal)
 
 
+def tilt_rule(max_tilt: float) -> str:
+    """The startup log's words for the tool-axis rule ('' when there is none)."""
+    if math.isinf(max_tilt):
+        return ""
+    return f"; tool0's z axis within {max_tilt:g} rad of horizontal (planar wrist coupling)"
+
+
 def resolve_workspace(args: argparse.Namespace, config: ExperimentConfig) -> WorkspaceConfig:
     """The goal workspace from the flags; table and clearance default to the run's goals."""
     from pccl_agent.goal_validation import WorkspaceConfig
 
     box_lower, box_upper = parse_box(args.box)
     goals = config.goals
+    task = config.task
+    # A planar-coupled arm keeps tool0's z axis horizontal: a goal tilted by more than
+    # epsilon is out of reach within epsilon (geodesic orientation distance).
+    planar = (task.wrist_coupling and task.wrist_coupling_rule == "planar"
+              and task.orientation_distance == "geodesic")
+    max_tilt = resolve_settings(args, config).epsilon if planar else math.inf
     return WorkspaceConfig(
         table_height=goals.table_height if args.table_height is None else args.table_height,
         min_clearance=goals.min_clearance if args.min_clearance is None
         else args.min_clearance,
-        reach_margin=args.reach_margin, box_lower=box_lower, box_upper=box_upper).validate()
+        reach_margin=args.reach_margin, box_lower=box_lower, box_upper=box_upper,
+        max_tool_axis_tilt=max_tilt).validate()
 
 
 def result_status(goal_stamp_ns: int, frame_id: str, outcome: str, message: str,
@@ -464,7 +480,7 @@ def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSetti
                  f"{ros.node.resolve_topic_name(GOAL_TOPIC)}: epsilon {settings.epsilon:g}, "
                  f"max {settings.max_steps} steps, goal policy {settings.goal_policy}, arm "
                  f"{args.arm}; reach {env.min_reach:.3f}..{validator.max_reach:.3f} m from "
-                 f"the shoulder")
+                 f"the shoulder{tilt_rule(validator.config.max_tool_axis_tilt)}")
         while rclpy.ok(context=ros.context):
             if server.has_pending():
                 server.run_next()
