@@ -121,8 +121,12 @@ def test_tiny_grid_trains_evaluates_and_is_not_redone(tiny_grid) -> None:
 @pytest.mark.slow
 def test_report_and_summary_are_read_from_the_runs(tiny_grid, tmp_path: Path) -> None:
     root, grid, _ = tiny_grid
+    (tmp_path / "results").mkdir()
+    for name in ("fig1.png", "fig1-precise.png"):  # rendered separately; listed if present
+        (tmp_path / "results" / name).write_bytes(b"png")
     readme = report.write_report(root, tmp_path / "results")
     text = readme.read_text()
+    assert text.index("![Fig. 1](fig1.png)") < text.index("![Fig. 1](fig1-precise.png)")
     assert "Shortened protocol: 2 epochs" in text
     assert "Table II" in text and "Table III" in text and "Precision ladder" in text
     assert (tmp_path / "results" / "fig3-paper-2ep.png").stat().st_size > 10_000

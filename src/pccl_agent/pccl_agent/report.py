@@ -457,13 +457,16 @@ def write_report(root: Path, out: Path) -> Path:
             section, data = _ablation_section(grid.name, runs)
         lines += section
         summary["grids"][grid.name] = data
-    if (out / "fig1.png").exists():
-        lines += ["## Fig. 1: a trained policy reaching a goal", "",
-                  "![Fig. 1](fig1.png)", "",
-                  "Made by `python -m pccl_agent.render --checkpoint <run folder> --out "
-                  f"{out}/fig1.png` (MuJoCo offscreen, EGL): the initial pose, two "
-                  "intermediate steps and the final step of the greedy policy; the caption "
-                  "names the run, the goal and the final error.", ""]
+    # fig1.png first, then the others (e.g. fig1-precise.png) by name.
+    figures = sorted(out.glob("fig1*.png"), key=lambda f: (f.name != "fig1.png", f.name))
+    if figures:
+        lines += ["## Fig. 1: a trained policy reaching a goal", ""]
+        for figure in figures:
+            lines += [f"![Fig. 1]({figure.name})", ""]
+        lines += ["Made by `python -m pccl_agent.render --checkpoint <run folder> --out "
+                  f"{out}/fig1.png` (or another `fig1*.png`; MuJoCo offscreen, EGL): the "
+                  "initial pose, two intermediate steps and the final step of the greedy "
+                  "policy; each caption names the run, the goal and the final error.", ""]
     if not summary["grids"]:
         lines += [f"No experiment runs under `{root}` yet: run `make experiments`.", ""]
     lines += [DIFFERENCES, "## Regenerate", "",
