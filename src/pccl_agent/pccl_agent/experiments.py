@@ -189,6 +189,13 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                           *_PLANAR_WRIST, "train.random_start_fraction=0.5")),
     "sparse-precise-gain-0.25+planar-wrist": (
         "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST)),
+    # The paper's baseline (DDPG at the fixed final precision) on the best recipe: the
+    # preset's rows with --curriculum none (the 'precise' recipe of the paper grid).
+    "precise-gain-0.25+log-reward+planar-wrist+no-curriculum": (
+        "dense", "none", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST)),
+    "sparse-precise-gain-0.25+planar-wrist+no-curriculum": (
+        "sparse", "none", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST)),
     # Sparse reaches e_m only at 5/6 of the run under the paper's decay: a shorter one
     # (absolute epochs, not scaled with --epochs) and the success-driven one.
     "sparse-precise-gain-0.25+planar-wrist+decay-500": (
