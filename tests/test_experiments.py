@@ -33,6 +33,28 @@ def test_paper_grid_is_reward_by_method_by_seed_with_scaled_decay() -> None:
     assert experiments.paper_grid(10, 3000, 100).name == "paper"
 
 
+def test_the_precise_recipe_grid_is_the_presets_rows_and_their_baselines() -> None:
+    grid = experiments.paper_grid(seeds=2, epochs=1500, eval_every=50, recipe="precise")
+    assert grid.name == "paper-precise-1500ep"
+    for spec in grid.specs:
+        assert spec.sets == experiments.ABLATIONS[
+            experiments.RECIPE_ROWS["precise"][spec.reward]][2]
+        # every cell is an ablation row too, so a finished row is reused, not retrained
+        assert (spec.reward, spec.curriculum, spec.sets) in experiments.ABLATIONS.values()
+    assert {s.curriculum for s in grid.specs} == {"none", "pccl"}
+    with pytest.raises(ValueError, match="unknown recipe"):
+        experiments.paper_grid(1, 10, 10, recipe="fastest")
+
+
+def test_recipe_is_refused_for_the_ablation_grid(capsys: pytest.CaptureFixture,
+                                                 tmp_path: Path) -> None:
+    args = ["--grid", "ablations", "--recipe", "precise", "--root", str(tmp_path),
+            "--report", ""]
+    assert experiments.main(args) == 2
+    assert "--recipe is for the paper grid" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize(("reward", "curriculum", "kind", "e0", "decay"), [
     ("dense", "pccl", "power", 0.15, 100),  # 1000 * 300 / 3000
     ("sparse", "pccl", "power", 0.25, 250),  # 2500 * 300 / 3000
@@ -116,6 +138,43 @@ def test_tiny_grid_trains_evaluates_and_is_not_redone(tiny_grid) -> None:
     stamps = {p: p.stat().st_mtime_ns for p in (root / grid.name).rglob("summary.json")}
     assert run_grid(grid, root, jobs=2, eval_episodes=4) == []  # nothing left to do
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps
+
+
+@pytest.mark.slow
+def test_an_identical_finished_run_is_copied_not_retrained(tiny_grid, tmp_path: Path) -> None:
+    root, grid, _ = tiny_grid
+    copy = tmp_path / "root"
+    subprocess.run(["cp", "-r", str(root), str(copy)], check=True)
+    spec = grid.specs[1]  # dense/pccl
+    other = Grid("paper-again-2ep", [RunSpec("dense/pccl", spec.reward, spec.curriculum,
+                                             spec.seed, spec.epochs, spec.eval_every,
+                                             spec.sets)])
+    source = copy / grid.name / spec.name
+    assert experiments.find_identical_run(other.specs[0], copy, eval_episodes=4) == source
+    # more goals per evaluation, another seed or another config: not the same run
+    assert experiments.find_identical_run(other.specs[0], copy, eval_episodes=5) is None
+    for changed in (RunSpec("x", "dense", "pccl", 1, 2, 1, TINY),
+                    RunSpec("x", "dense", "pccl", 0, 2, 1, (*TINY, "ddpg.batch_size=64")),
+                    RunSpec("x", "dense", "pccl", 0, 2, 2, TINY)):
+        assert experiments.find_identical_run(changed, copy, eval_episodes=4) is None
+    assert run_grid(other, copy, jobs=1, eval_episodes=4) == []
+    reused = copy / other.name / spec.name
+    assert is_complete(reused)
+    assert (reused / "summary.json").read_text() == (source / "summary.json").read_text()
+    # the log is the source's: nothing ran after the copy
+    assert (reused / "experiment.log").read_text() == (source / "experiment.log").read_text()
+    provenance = json.loads((reused / "provenance.json").read_text())
+    assert provenance["reused_from"] == f"{grid.name}/{spec.name}"
+    assert provenance["commit"] == json.loads((source / "provenance.json").read_text())[
+        "commit"]
+    report.write_report(copy, tmp_path / "out")
+    text = (tmp_path / "out" / "README.md").read_text()
+    assert f"copy of {grid.name}/{spec.name}" in text
+    # --no-reuse trains it afresh instead
+    fresh = Grid("paper-fresh-2ep", other.specs)
+    assert run_grid(fresh, copy, jobs=1, eval_episodes=4, reuse=False) == []
+    assert "reused_from" not in json.loads(
+        (copy / fresh.name / spec.name / "provenance.json").read_text())
 
 
 @pytest.mark.slow

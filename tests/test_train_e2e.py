@@ -226,37 +226,31 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
         [arg for item in preset_set_items("precise") for arg in ("--set", item)]))
     assert via_set.to_dict() == precise.to_dict()
     from pccl_agent.config import PRESET_EPOCHS
-    from pccl_agent.experiments import ABLATIONS, PRESET_ROWS, RunSpec
+    from pccl_agent.experiments import ABLATIONS, RECIPE_ROWS, RunSpec
 
-    for preset, row in PRESET_ROWS.items():
-        reward, curriculum, sets = ABLATIONS[row]
-        assert (reward, curriculum) == ("dense", "pccl")
-        # The row as the experiment runner trains it at the preset's budget (which also
-        # scales the curriculum's decay), against the preset with the same seed and run dir.
-        spec = RunSpec(row, reward, curriculum, seed=0, epochs=PRESET_EPOCHS, eval_every=50,
-                       sets=sets)
-        from_row = train.resolve_config(train.build_parser().parse_args(
-            spec.train_args(tmp_path / "run")))
-        from_preset = train.resolve_config(train.build_parser().parse_args(
-            ["--preset", preset, "--transport", "inproc", "--seed", "0", "--eval-every", "50",
-             "--run-dir", str(tmp_path / "run"), "--no-progress"]))  # no epochs, no decay
-        assert from_row.to_dict() == from_preset.to_dict(), row
-        assert from_preset.train.epochs == PRESET_EPOCHS
-    # With sparse reward the preset is the sparse row, decay scaled the same way (1250 of
-    # 1500 epochs); only the dense penalty's shape differs, which sparse reward never reads.
-    reward, curriculum, sets = ABLATIONS["sparse-precise-gain-0.25+planar-wrist"]
-    spec = RunSpec("sparse", reward, curriculum, seed=0, epochs=PRESET_EPOCHS, eval_every=50,
-                   sets=sets)
-    sparse_row = train.resolve_config(train.build_parser().parse_args(
-        spec.train_args(tmp_path / "run"))).to_dict()
-    sparse_preset = train.resolve_config(train.build_parser().parse_args(
-        ["--preset", "precise", "--reward", "sparse", "--transport", "inproc", "--seed", "0",
-         "--eval-every", "50", "--run-dir", str(tmp_path / "run"), "--no-progress"])).to_dict()
-    assert sparse_preset["curriculum"]["decay_epochs"] == 1250
-    assert sparse_preset["curriculum"]["e0"] == 0.25
-    assert sparse_preset["task"].pop("dense_shape") == "log"
-    assert sparse_row["task"].pop("dense_shape") == "linear"
-    assert sparse_row == sparse_preset
+    for preset, rows in RECIPE_ROWS.items():
+        for reward, row in rows.items():
+            row_reward, curriculum, sets = ABLATIONS[row]
+            assert (row_reward, curriculum) == (reward, "pccl")
+            # The row as the experiment runner trains it at the preset's budget (which also
+            # scales the curriculum's decay), against the preset with the same seed and dir.
+            spec = RunSpec(row, reward, curriculum, seed=0, epochs=PRESET_EPOCHS,
+                           eval_every=50, sets=sets)
+            from_row = train.resolve_config(train.build_parser().parse_args(
+                spec.train_args(tmp_path / "run"))).to_dict()
+            from_preset = train.resolve_config(train.build_parser().parse_args(
+                ["--preset", preset, "--reward", reward, "--transport", "inproc", "--seed",
+                 "0", "--eval-every", "50", "--run-dir", str(tmp_path / "run"),
+                 "--no-progress"])).to_dict()  # no epochs, no decay
+            assert from_preset["train"]["epochs"] == PRESET_EPOCHS
+            if reward == "sparse":
+                # decay scaled the same way (1250 of 1500 epochs); only the dense penalty's
+                # shape differs, which sparse reward never reads.
+                assert from_preset["curriculum"]["decay_epochs"] == 1250
+                assert from_preset["curriculum"]["e0"] == 0.25
+                assert from_preset["task"].pop("dense_shape") == "log"
+                assert from_row["task"].pop("dense_shape") == "linear"
+            assert from_row == from_preset, row
     assert train.resolve_config(train.build_parser().parse_args(
         ["--preset", "precise", "--decay-epochs", "700"])).curriculum.decay_epochs == 700
     assert set(PRESETS) == {"paper", "precise"}

@@ -8,6 +8,11 @@ robot; see ``REAL_ROBOT_STANDIN``). Finished runs are never redone: a run folder
 summary and both evaluations is skipped, one with only a checkpoint is resumed, so the same
 command continues an interrupted grid. ``--quick`` is a ~10 minute first look.
 
+``--recipe precise`` runs the same grid on the best recipe found (``train --preset
+precise``, per reward): the paper's question asked of a recipe that learns to 2 cm. A run
+that another grid already finished with the same training and evaluations (an ablation row
+that is also a cell here) is copied, with its provenance, instead of retrained.
+
 Shortened runs (``--epochs`` below the paper's 3000) scale the curriculum's decay length
 with them (dense 1000 -> epochs/3, sparse 2500 -> 5 epochs/6), so the schedule keeps its
 shape; the report labels such runs.
@@ -18,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -25,7 +31,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pccl_agent.config import PAPER_EPOCHS, scaled_decay_epochs
+import yaml
+
+from pccl_agent.config import PAPER_EPOCHS, PRESET_EPOCHS, scaled_decay_epochs
 
 METHODS = {"ddpg": "none", "pccl": "pccl"}
 """Method -> ``train --curriculum``: the multi-goal DDPG baseline at fixed e_m, and PCCL."""
@@ -80,8 +88,13 @@ _PRECISE_INPUTS = ("task.step_scaling=goal_distance", "task.goal_error_features=
                    "task.goal_error_units=direction")
 _PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
 _PLANAR_WRIST = ("task.wrist_coupling_rule=planar", "goals.wrist_coupling_rule=planar")
-PRESET_ROWS = {"precise": "precise-gain-0.25+log-reward+planar-wrist"}
-"""The ablation row each train preset was chosen from (a test keeps the two identical)."""
+RECIPE_ROWS: dict[str, dict[str, str]] = {
+    "precise": {"dense": "precise-gain-0.25+log-reward+planar-wrist",
+                "sparse": "sparse-precise-gain-0.25+planar-wrist"}}
+"""Per reward, the ablation row each train preset was chosen from (a test keeps the preset
+and these rows identical); ``experiments --recipe NAME`` runs the paper's grid with them."""
+PRESET_ROWS = {name: rows["dense"] for name, rows in RECIPE_ROWS.items()}
+"""The dense row of each preset (the report names it beside the ablation table)."""
 
 ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "paper": ("dense", "pccl", ()),
@@ -221,13 +234,33 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
 """Ablation rows: name -> (reward, curriculum, --set items); same seeds and goals for all."""
 
 
-def paper_grid(seeds: int, epochs: int, eval_every: int) -> Grid:
-    """Reward {dense, sparse} x method {ddpg, pccl} x seeds 0..seeds-1."""
+RECIPES = ("paper", *RECIPE_ROWS)
+"""What the paper grid trains: the paper's recipe, or a preset's (``RECIPE_ROWS``)."""
+
+
+def recipe_sets(recipe: str, reward: str) -> tuple[str, ...]:
+    """The ``--set`` items of ``recipe`` for ``reward`` (none for the paper's own)."""
+    if recipe == "paper":
+        return ()
+    if recipe not in RECIPE_ROWS:
+        raise ValueError(f"unknown recipe '{recipe}'; known: {list(RECIPES)}")
+    return ABLATIONS[RECIPE_ROWS[recipe][reward]][2]
+
+
+def paper_grid(seeds: int, epochs: int, eval_every: int, recipe: str = "paper") -> Grid:
+    """Reward {dense, sparse} x method {ddpg, pccl} x seeds 0..seeds-1, on ``recipe``: the
+    paper's question (does the curriculum beat the fixed-precision baseline?) asked of the
+    paper's recipe, or of one that learns to the precision asked."""
     # Seed-major: an interrupted grid has every cell at its first seeds, not some cells full.
-    specs = [RunSpec(f"{reward}/{method}", reward, curriculum, seed, epochs, eval_every)
+    specs = [RunSpec(f"{reward}/{method}", reward, curriculum, seed, epochs, eval_every,
+                     recipe_sets(recipe, reward))
              for seed in range(seeds) for reward in REWARDS
              for method, curriculum in METHODS.items()]
-    return Grid("paper" if epochs == PAPER_EPOCHS else f"paper-{epochs}ep", specs)
+    if recipe == "paper":
+        name = "paper" if epochs == PAPER_EPOCHS else f"paper-{epochs}ep"
+    else:
+        name = f"paper-{recipe}-{epochs}ep"
+    return Grid(name, specs)
 
 
 def ablation_grid(seeds: int, epochs: int, eval_every: int,
@@ -264,6 +297,45 @@ def eval_paths(run_dir: Path) -> dict[str, Path]:
 def is_complete(run_dir: Path) -> bool:
     return (run_dir / "summary.json").exists() and all(
         p.exists() for p in eval_paths(run_dir).values())
+
+
+def _same_training(spec: RunSpec, run_dir: Path, eval_episodes: int) -> bool:
+    """Whether the complete run in ``run_dir`` was made by exactly ``spec``'s commands: the
+    same train arguments (bar the folder) and evaluations of as many goals."""
+    provenance = json.loads((run_dir / "provenance.json").read_text())["spec"]
+    if (provenance["reward"], provenance["curriculum"], int(provenance["seed"]),
+            int(provenance["epochs"]), tuple(provenance["sets"])) != (
+            spec.reward, spec.curriculum, spec.seed, spec.epochs, spec.sets):
+        return False
+    config = yaml.safe_load((run_dir / "config.yaml").read_text())
+    if (int(config["train"]["eval_every"]) != spec.eval_every or
+            int(config["curriculum"]["decay_epochs"]) !=
+            scaled_decay_epochs(spec.reward, spec.epochs)):
+        return False
+    return all(json.loads(p.read_text())["episodes"] == eval_episodes
+               for p in eval_paths(run_dir).values())
+
+
+def find_identical_run(spec: RunSpec, root: Path, eval_episodes: int = EVAL_EPISODES
+                       ) -> Path | None:
+    """A complete run under ``root/<grid>/`` that ``spec`` would only repeat (the same
+    training and evaluations), e.g. an ablation row that is also a cell of a recipe's grid."""
+    for provenance in sorted(root.glob("*/*/provenance.json")):
+        run_dir = provenance.parent
+        if is_complete(run_dir) and (run_dir / "config.yaml").exists() and \
+                _same_training(spec, run_dir, eval_episodes):
+            return run_dir
+    return None
+
+
+def adopt_run(source: Path, dest: Path, spec: RunSpec, root: Path) -> None:
+    """Copy the finished run ``source`` to ``dest`` as ``spec``'s: its provenance keeps the
+    commit that trained it and says where it came from; nothing is retrained."""
+    shutil.copytree(source, dest, ignore=shutil.ignore_patterns("train.lock"))
+    provenance = json.loads((source / "provenance.json").read_text())
+    provenance["spec"]["group"] = spec.group
+    provenance["reused_from"] = str(source.relative_to(root))
+    (dest / "provenance.json").write_text(json.dumps(provenance, indent=2))
 
 
 def commands_for(spec: RunSpec, run_dir: Path, eval_episodes: int = EVAL_EPISODES
@@ -343,10 +415,19 @@ class _Job:
                 self.proc.kill()
 
 
-def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES
-             ) -> list[str]:
-    """Run every unfinished spec, ``jobs`` at a time; return the failures' descriptions."""
+def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES,
+             reuse: bool = True) -> list[str]:
+    """Run every unfinished spec, ``jobs`` at a time; return the failures' descriptions.
+    With ``reuse``, a spec not begun whose identical run is complete in another grid
+    (``find_identical_run``) gets a copy of it instead of a retraining."""
     out = root / grid.name
+    if reuse:
+        for spec in grid.specs:
+            if not (out / spec.name).exists() and \
+                    (source := find_identical_run(spec, root, eval_episodes)) is not None:
+                adopt_run(source, out / spec.name, spec, root)
+                print(f"  reuse {source.relative_to(root)} as {grid.name}/{spec.name}",
+                      flush=True)
     todo = [s for s in grid.specs if not is_complete(out / s.name)]
     print(f"experiments: {grid.name}: {len(grid.specs)} runs, {len(grid.specs) - len(todo)} "
           f"already complete, {jobs} at a time, under {out}", flush=True)
@@ -382,11 +463,19 @@ def build_parser() -> argparse.ArgumentParser:
         prog="experiments", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Examples:\n  experiments --quick\n  experiments --seeds 10    # the full grid\n"
+               "  experiments --recipe precise --seeds 3   # the grid on the best recipe\n"
                "  experiments --grid ablations --epochs 600 --seeds 1\n"
                "Run it again to continue: finished runs are skipped, unfinished ones resumed.")
     p.add_argument("--grid", choices=("paper", "ablations"), default="paper",
                    help="the paper's reward x method grid, or the ablation rows (options "
                         "beyond the paper, one changed config per row; see --list)")
+    p.add_argument("--recipe", choices=RECIPES, default="paper",
+                   help="the paper grid's training recipe: the paper's own, or a train "
+                        "preset's per-reward config (default: %(default)s; 'precise' runs "
+                        f"{PRESET_EPOCHS} epochs unless --epochs says otherwise)")
+    p.add_argument("--no-reuse", action="store_true",
+                   help="retrain a run even when an identical finished one exists in another "
+                        "grid (by default it is copied, with its provenance)")
     p.add_argument("--list", action="store_true", help="list the ablation rows and exit")
     p.add_argument("--quick", action="store_true",
                    help="a first look in about 10 minutes: 1 seed, 150 epochs")
@@ -416,8 +505,13 @@ def main(argv: list[str] | None = None) -> int:
     def pick(value: int | None, default: int) -> int:
         return default if value is None else value
 
+    if args.recipe != "paper" and args.grid != "paper":
+        print("experiments: --recipe is for the paper grid (ablation rows name their own "
+              "config)", file=sys.stderr)
+        return 2
     seeds = pick(args.seeds, 1 if args.quick else 10)
-    epochs = pick(args.epochs, 150 if args.quick else PAPER_EPOCHS)
+    full_epochs = PAPER_EPOCHS if args.recipe == "paper" else PRESET_EPOCHS
+    epochs = pick(args.epochs, 150 if args.quick else full_epochs)
     eval_every = pick(args.eval_every, max(10, epochs // 30))
     for name, value in (("--seeds", seeds), ("--epochs", epochs), ("--eval-every", eval_every),
                         ("--jobs", args.jobs), ("--eval-episodes", args.eval_episodes)):
@@ -425,14 +519,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"experiments: {name} must be >= 1, got {value}", file=sys.stderr)
             return 2
     try:
-        grid = paper_grid(seeds, epochs, eval_every) if args.grid == "paper" else \
+        grid = paper_grid(seeds, epochs, eval_every, args.recipe) if args.grid == "paper" else \
             ablation_grid(seeds, epochs, eval_every,
                           [n for n in args.only.split(",") if n] or None)
     except ValueError as exc:
         print(f"experiments: {exc}", file=sys.stderr)
         return 2
     root = Path(args.root)
-    failures = run_grid(grid, root, args.jobs, args.eval_episodes)
+    failures = run_grid(grid, root, args.jobs, args.eval_episodes, reuse=not args.no_reuse)
     for failure in failures:
         print(f"experiments: FAILED {failure}", file=sys.stderr)
     if args.report:

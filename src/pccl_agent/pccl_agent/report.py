@@ -136,7 +136,8 @@ def cell_summary(runs: list[Run]) -> dict[str, Any]:
         "unfinished": [r.path.name for r in runs if not r.complete],
         "config": done[0].config if done else None,
         "runs": [{"folder": r.path.name, "seed": r.seed, "epochs": r.epochs_run,
-                  "commit": r.provenance["commit"]} for r in done],
+                  "commit": r.provenance["commit"],
+                  "reused_from": r.provenance.get("reused_from")} for r in done],
     }
     for which in ("kinematic", "standin"):
         out[f"ladder_{which}"] = {
@@ -246,6 +247,14 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
              sorted(by_cell.items())}
     shortened = epochs < 3000
     lines = [f"## Grid `{name}`", ""]
+    recipe = {r.reward: r.provenance["spec"]["sets"] for r in runs}
+    if any(recipe.values()):
+        lines += ["**Not the paper's recipe**: every run of this grid, baseline and PCCL alike, "
+                  "trains with " + "; ".join(
+                      f"{reward}: {', '.join(sets) or '(paper recipe)'}"
+                      for reward, sets in sorted(recipe.items())) + ". The paper's question "
+                  "(does the curriculum beat DDPG at the fixed final precision?) asked of a "
+                  "recipe that learns to it.", ""]
     if shortened:
         lines += [f"**Shortened protocol: {epochs} epochs, not the paper's 3000**, with the "
                   f"curriculum's decay length scaled by {epochs}/3000 (dense "
@@ -302,7 +311,8 @@ def runs_table(cells: dict[str, dict]) -> list[str]:
              "| group | run folder | seed | epochs | commit |", "|---|---|---|---|---|"]
     for name, c in cells.items():
         for r in c["runs"]:
-            lines.append(f"| {name} | {r['folder']} | {r['seed']} | {r['epochs']} | "
+            copied = f" (copy of {r['reused_from']})" if r.get("reused_from") else ""
+            lines.append(f"| {name} | {r['folder']}{copied} | {r['seed']} | {r['epochs']} | "
                          f"{r['commit'][:10]} |")
     return [*lines, "", "</details>", ""]
 
