@@ -112,9 +112,36 @@ def fmt_ms(stats: dict[str, Any], digits: int = 3) -> str:
     return f"{stats['mean']:.{digits}f} ± {stats['std']:.{digits}f}"
 
 
+def fmt_count(stats: dict[str, Any]) -> str:
+    """A mean ± std of counts (env steps), with thousands separators."""
+    if stats["mean"] is None:
+        return "-"
+    if len(stats["per_seed"]) == 1:
+        return f"{stats['mean']:,.0f}"
+    return f"{stats['mean']:,.0f} ± {stats['std']:,.0f}"
+
+
 def fmt_duration(seconds: float) -> str:
     seconds = round(seconds)
     return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m{seconds % 60:02d}s"
+
+
+REACH_THRESHOLDS = (0.25, 0.9)
+"""Evaluation successes at e_m that count as 'learning' and 'learned' for the time-to-learn
+table: the paper's claim is speed, and a final success alone does not say which method got
+there first (0.25 is within reach of the paper recipe's runs here, 0.9 of the precise
+recipe's)."""
+
+
+def first_reach(run: Run, threshold: float) -> dict[str, float] | None:
+    """Epoch (1-based), env steps and training wall time after the first evaluation of
+    ``run`` at or above ``threshold``; None if no evaluation got there."""
+    for row in run.metrics:
+        if row.get("eval_success") not in (None, "") and \
+                float(row["eval_success"]) >= threshold - 1e-9:
+            return {"epoch": int(row["epoch"]) + 1, "env_steps": float(row["env_steps"]),
+                    "wall_s": float(row["wall_s"])}
+    return None
 
 
 def cell_summary(runs: list[Run]) -> dict[str, Any]:
@@ -139,6 +166,13 @@ def cell_summary(runs: list[Run]) -> dict[str, Any]:
                   "commit": r.provenance["commit"],
                   "reused_from": r.provenance.get("reused_from")} for r in done],
     }
+    out["reach"] = {}
+    for threshold in REACH_THRESHOLDS:
+        reached = [(r.seed, hit) for r in done if (hit := first_reach(r, threshold))]
+        out["reach"][f"{threshold:g}"] = {
+            "seeds": [seed for seed, _ in reached],
+            **{key: mean_std([hit[key] for _, hit in reached])
+               for key in ("epoch", "env_steps", "wall_s")}}
     for which in ("kinematic", "standin"):
         out[f"ladder_{which}"] = {
             f"{eps:g}": mean_std([r.rung(which, eps)["success_rate"] for r in done])
@@ -276,8 +310,9 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     lines += ["", "Each run's own wall time, with whatever else shared the 2 cores then (up to "
               "five trainings and test sessions): it moves by up to ~2x with that load, so it "
               "ranks methods only as far as docs/benchmarks.md's idle-machine figures agree; "
-              "env steps (Fig. 3) do not depend on the load.",
-              "", "### Table III: success of the final policies at e_m (100 fresh goals)", "",
+              "env steps (Fig. 3) do not depend on the load.", ""]
+    lines += reach_table(cells)
+    lines += ["### Table III: success of the final policies at e_m (100 fresh goals)", "",
               "| method | dense sim | dense stand-in | sparse sim | sparse stand-in | "
               "paper dense sim / real | paper sparse sim / real |",
               "|---|---|---|---|---|---|---|"]
@@ -301,6 +336,34 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
         lines += [f"Unfinished runs (not in the tables): {', '.join(unfinished)}", ""]
     lines += runs_table(cells)
     return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened, "cells": cells}
+
+
+def reach_table(cells: dict[str, dict]) -> list[str]:
+    """Epochs, env steps and wall time until the first evaluation at or above each of
+    ``REACH_THRESHOLDS``, per method and reward, over the seeds that got there."""
+    lines = ["### Time to learn: the first evaluation at or above a success rate at e_m", "",
+             "| reward | method | success | seeds that got there | epoch | env steps | "
+             "wall time |", "|---|---|---|---|---|---|---|"]
+    for reward in ("dense", "sparse"):
+        for threshold in REACH_THRESHOLDS:
+            for method in ("ddpg", "pccl"):
+                c = cells.get(f"{reward}/{method}")
+                if not c or not c["seeds"]:
+                    continue
+                reach = c["reach"][f"{threshold:g}"]
+                head = (f"| {reward} | {METHOD_LABEL[method]} | >= {threshold:g} | "
+                        f"{len(reach['seeds'])} of {len(c['seeds'])} |")
+                if not reach["seeds"]:
+                    lines.append(f"{head} - | - | - |")
+                    continue
+                wall = reach["wall_s"]
+                wall_text = fmt_duration(wall["mean"]) + (
+                    f" ± {fmt_duration(wall['std'])}" if len(wall["per_seed"]) > 1 else "")
+                lines.append(f"{head} {fmt_ms(reach['epoch'], 0)} | "
+                             f"{fmt_count(reach['env_steps'])} | {wall_text} |")
+    return [*lines, "", "Evaluations every `train.eval_every` epochs on the run's 100 fixed "
+            "evaluation goals; means over the seeds that got there; the wall time is the "
+            "run's own (see above for the load).", ""]
 
 
 def runs_table(cells: dict[str, dict]) -> list[str]:

@@ -1,0 +1,49 @@
+"""The time-to-learn table of the results report: the first evaluation at or above a
+success rate, read from each run's metrics, over the seeds that got there."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pccl_agent.report import REACH_THRESHOLDS, Run, cell_summary, first_reach, reach_table
+
+
+def run(seed: int, successes: list[float | str], eval_every: int = 10) -> Run:
+    """A finished run whose evaluations (every ``eval_every`` epochs) had ``successes``."""
+    metrics = []
+    for i, success in enumerate(successes):
+        epoch = (i + 1) * eval_every - 1
+        metrics.append({"epoch": str(epoch), "eval_success": str(success),
+                        "env_steps": str(1000 * (epoch + 1)), "wall_s": str(2.0 * (epoch + 1))})
+        metrics.append({"epoch": str(epoch + 1), "eval_success": "",  # not an eval epoch
+                        "env_steps": str(1000 * (epoch + 2)), "wall_s": str(2.0 * (epoch + 2))})
+    evaluation = {"results": [{"epsilon": e, "success_rate": 0.5, "median_pos_err": 0.01,
+                               "median_orient_err": 0.01} for e in (0.01, 0.02, 0.05, 0.1)]}
+    return Run(Path(f"run-s{seed}"), "dense/pccl", "dense", seed,
+               {"curriculum": {"em": 0.05}, "train": {"epochs": len(metrics)}},
+               {"commit": "c" * 40, "dirty": False}, metrics,
+               {"env_steps": 1, "wall_s": 1.0}, {"kinematic": evaluation,
+                                                  "standin": evaluation})
+
+
+def test_first_reach_is_the_first_evaluation_at_or_above_the_threshold() -> None:
+    r = run(0, [0.1, 0.3, 0.2, 0.9, 0.95])
+    assert first_reach(r, 0.25) == {"epoch": 20, "env_steps": 20_000.0, "wall_s": 40.0}
+    assert first_reach(r, 0.9) == {"epoch": 40, "env_steps": 40_000.0, "wall_s": 80.0}
+    assert first_reach(r, 0.99) is None
+    assert first_reach(run(1, []), 0.25) is None
+
+
+def test_the_table_counts_only_seeds_that_got_there() -> None:
+    assert REACH_THRESHOLDS == (0.25, 0.9)
+    cell = cell_summary([run(0, [0.3, 0.9]), run(1, [0.1, 0.3]), run(2, [0.0, 0.0])])
+    assert cell["reach"]["0.25"]["seeds"] == [0, 1]
+    assert cell["reach"]["0.25"]["epoch"]["per_seed"] == [10, 20]
+    assert cell["reach"]["0.9"]["seeds"] == [0]
+    lines = reach_table({"dense/pccl": cell})
+    at_quarter = next(line for line in lines if ">= 0.25" in line)
+    assert "2 of 3" in at_quarter and "15 ± 5" in at_quarter and "15,000 ± 5,000" in at_quarter
+    at_ninety = next(line for line in lines if ">= 0.9" in line)
+    assert "1 of 3" in at_ninety and "| 20 |" in at_ninety and "20,000" in at_ninety
+    none = reach_table({"dense/pccl": cell_summary([run(0, [0.0])])})
+    assert any("0 of 1 | - | - | - |" in line for line in none)
