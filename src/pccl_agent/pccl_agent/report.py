@@ -545,6 +545,8 @@ def write_report(root: Path, out: Path) -> Path:
     lines += [DIFFERENCES, "## Regenerate", "",
               "```", "make experiments                 # the full grid (resumable)",
               "python -m pccl_agent.experiments --quick    # ~10 min first look",
+              "python -m pccl_agent.experiments --recipe precise --seeds 5   # the grid on "
+              "the precise preset",
               f"python -m pccl_agent.report --root {root} --out {out}", "```", ""]
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     readme = out / "README.md"
