@@ -47,3 +47,21 @@ def test_the_table_counts_only_seeds_that_got_there() -> None:
     assert "1 of 3" in at_ninety and "| 20 |" in at_ninety and "20,000" in at_ninety
     none = reach_table({"dense/pccl": cell_summary([run(0, [0.0])])})
     assert any("0 of 1 | - | - | - |" in line for line in none)
+
+
+def test_the_headline_compares_pccl_with_the_baseline_per_reward() -> None:
+    from pccl_agent.report import headline, mean_std
+
+    def cell(success: list[float], steps: list[float]) -> dict:
+        return {"seeds": list(range(len(success))), "e_m": 0.02,
+                "final_eval_success": mean_std(success), "env_steps": mean_std(steps)}
+
+    cells = {"dense/ddpg": cell([0.9, 1.0], [800.0, 800.0]),
+             "dense/pccl": cell([0.98, 0.98], [600.0, 600.0]),
+             "sparse/pccl": cell([0.9], [100.0])}  # no sparse baseline: no sparse line
+    (line,) = headline("g", cells)
+    assert "`g`, dense: PCCL 0.98 ± 0.00 (n=2)" in line
+    assert "DDPG at fixed e_m 0.95 ± 0.05 (n=2)" in line and "e_m = 0.02" in line
+    assert "25% fewer env steps (600 against 800)" in line
+    cells["dense/pccl"] = cell([0.98], [1000.0])
+    assert "25% more env steps" in headline("g", cells)[0]

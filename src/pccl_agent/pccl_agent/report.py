@@ -338,6 +338,24 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened, "cells": cells}
 
 
+def headline(name: str, cells: dict[str, dict]) -> list[str]:
+    """One line per reward of a paper grid: PCCL against the baseline at e_m, and the env
+    steps each used (the load-free measure of cost), computed from the cells."""
+    out = []
+    for reward in ("dense", "sparse"):
+        ddpg, pccl = cells.get(f"{reward}/ddpg"), cells.get(f"{reward}/pccl")
+        if not ddpg or not pccl or not ddpg["seeds"] or not pccl["seeds"]:
+            continue
+        steps = 1.0 - pccl["env_steps"]["mean"] / ddpg["env_steps"]["mean"]
+        out.append(f"- `{name}`, {reward}: PCCL {fmt_ms(pccl['final_eval_success'], 2)} "
+                   f"(n={len(pccl['seeds'])}) against DDPG at fixed e_m "
+                   f"{fmt_ms(ddpg['final_eval_success'], 2)} (n={len(ddpg['seeds'])}) "
+                   f"success at e_m = {pccl['e_m']:g}; PCCL used {abs(steps):.0%} "
+                   f"{'fewer' if steps >= 0 else 'more'} env steps "
+                   f"({pccl['env_steps']['mean']:,.0f} against {ddpg['env_steps']['mean']:,.0f}).")
+    return out
+
+
 def reach_table(cells: dict[str, dict]) -> list[str]:
     """Epochs, env steps and wall time until the first evaluation at or above each of
     ``REACH_THRESHOLDS``, per method and reward, over the seeds that got there."""
@@ -520,16 +538,24 @@ def write_report(root: Path, out: Path) -> Path:
     summary: dict[str, Any] = {"generated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
                                                                time.gmtime()),
                                "machine": machine, "ladder": list(LADDER), "grids": {}}
+    sections: list[str] = []
+    headlines: list[str] = []
     for grid in grids:
         runs = load_runs(grid)
         if not runs:
             continue
         if grid.name.startswith("paper"):
             section, data = _paper_grid_section(grid.name, runs, out)
+            headlines += headline(grid.name, data["cells"])
         else:
             section, data = _ablation_section(grid.name, runs)
-        lines += section
+        sections += section
         summary["grids"][grid.name] = data
+    if headlines:
+        lines += ["## In short", "", *headlines, "",
+                  "Each grid's section below has its recipe, epochs, seeds and the runs behind "
+                  "these numbers.", ""]
+    lines += sections
     # fig1.png first, then the others (e.g. fig1-precise.png) by name.
     figures = sorted(out.glob("fig1*.png"), key=lambda f: (f.name != "fig1.png", f.name))
     if figures:
