@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from pccl_agent import experiments, report
+from pccl_agent import experiments, report, run_records
 from pccl_agent.experiments import Grid, RunSpec, commands_for, is_complete, run_grid
 from pccl_agent.train import build_parser, resolve_config
 
@@ -110,10 +110,11 @@ def test_commands_for_a_fresh_a_resumable_and_a_finished_run(tmp_path: Path) -> 
 # -- a real tiny grid ----------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def tiny_grid(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Grid, list[str]]:
-    root = tmp_path_factory.mktemp("experiments")
+    base = tmp_path_factory.mktemp("experiments")
+    root = base / "runs"  # its records go to base / "records"
     grid = Grid("paper-2ep", [RunSpec(f"dense/{m}", "dense", c, 0, 2, 1, TINY)
                               for m, c in experiments.METHODS.items()])
-    failures = run_grid(grid, root, jobs=2, eval_episodes=4)
+    failures = run_grid(grid, root, jobs=2, eval_episodes=4, records=base / "records")
     return root, grid, failures
 
 
@@ -183,8 +184,11 @@ def test_report_and_summary_are_read_from_the_runs(tiny_grid, tmp_path: Path) ->
     (tmp_path / "results").mkdir()
     for name in ("fig1.png", "fig1-precise.png"):  # rendered separately; listed if present
         (tmp_path / "results" / name).write_bytes(b"png")
+    (tmp_path / "results" / "2026-01-01").mkdir()  # an earlier report, kept as it was
+    (tmp_path / "results" / "2026-01-01" / "README.md").write_text("# old\n")
     readme = report.write_report(root, tmp_path / "results")
     text = readme.read_text()
+    assert "- [`2026-01-01/`](2026-01-01/README.md)" in text
     assert text.index("![Fig. 1](fig1.png)") < text.index("![Fig. 1](fig1-precise.png)")
     assert "Shortened protocol: 2 epochs" in text
     assert "Table II" in text and "Table III" in text and "Precision ladder" in text
@@ -277,3 +281,54 @@ def test_list_prints_every_ablation_row(capsys: pytest.CaptureFixture, tmp_path:
     out = capsys.readouterr().out
     assert all(name in out for name in experiments.ABLATIONS)
     assert list(tmp_path.iterdir()) == []  # nothing ran
+
+
+# -- run records: a grid continued on a fresh clone ------------------------------------------
+@pytest.mark.slow
+def test_finished_runs_are_recorded_and_a_fresh_root_restores_not_retrains(
+        tiny_grid, tmp_path: Path) -> None:
+    root, grid, _ = tiny_grid
+    records = root.parent / "records"
+    for spec in grid.specs:  # recorded as each run completed
+        record = records / grid.name / spec.name
+        assert run_records.is_record(record)
+        assert run_records.read_metrics_text(record) == (
+            root / grid.name / spec.name / "metrics.csv").read_bytes().decode()
+        assert not (record / "checkpoint.pt").exists()
+    fresh = tmp_path / "fresh-clone-runs"
+    assert run_grid(grid, fresh, jobs=2, eval_episodes=4, records=records) == []
+    for spec in grid.specs:
+        run = fresh / grid.name / spec.name
+        assert is_complete(run) and not (run / "checkpoint.pt").exists()  # nothing trained
+        assert not (run / "experiment.log").exists()
+        provenance = json.loads((run / "provenance.json").read_text())
+        assert provenance["restored_from_record"] == str(records / grid.name / spec.name)
+    # a restored run is not recorded again over its own record
+    assert run_records.record_all(fresh, records) == []
+    # the report from the records alone is the report from the run folders
+    report.write_report(tmp_path / "no-runs", tmp_path / "from-records", records=records)
+    report.write_report(root, tmp_path / "from-runs")
+    cells = [json.loads((tmp_path / out / "summary.json").read_text())["grids"]["paper-2ep"]
+             for out in ("from-records", "from-runs")]
+    assert cells[0] == cells[1]
+    assert report.main(["--root", str(tmp_path / "no-runs"), "--records", str(records),
+                        "--out", str(tmp_path / "cli")]) == 0
+
+
+@pytest.mark.slow
+def test_a_record_of_another_training_is_not_restored(tiny_grid, tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture) -> None:
+    root, grid, _ = tiny_grid
+    records = tmp_path / "records"
+    subprocess.run(["cp", "-r", str(root.parent / "records"), str(records)], check=True)
+    changed = Grid(grid.name, [RunSpec(s.group, s.reward, s.curriculum, s.seed, s.epochs,
+                                       s.eval_every, (*s.sets, "ddpg.batch_size=64"))
+                               for s in grid.specs])
+    fresh = tmp_path / "runs"
+    assert experiments.restore_grid_records(changed, fresh, records, eval_episodes=4) == []
+    assert "training it afresh" in capsys.readouterr().out
+    assert not fresh.exists()
+    # nor one evaluated on another number of goals
+    assert experiments.restore_grid_records(grid, fresh, records, eval_episodes=5) == []
+    assert experiments.restore_grid_records(grid, fresh, records, eval_episodes=4) == [
+        f"{grid.name}/{s.name}" for s in grid.specs]

@@ -8,6 +8,10 @@ robot; see ``REAL_ROBOT_STANDIN``). Finished runs are never redone: a run folder
 summary and both evaluations is skipped, one with only a checkpoint is resumed, so the same
 command continues an interrupted grid. ``--quick`` is a ~10 minute first look.
 
+Each finished run is also written as a small record under ``docs/results/runs/`` (committed;
+see ``run_records``), and a run missing from ``--root`` whose record is there is restored
+rather than retrained, so the grid grows across machines and fresh clones.
+
 ``--recipe precise`` runs the same grid on the best recipe found (``train --preset
 precise``, per reward): the paper's question asked of a recipe that learns to 2 cm. A run
 that another grid already finished with the same training and evaluations (an ablation row
@@ -34,6 +38,15 @@ from pathlib import Path
 import yaml
 
 from pccl_agent.config import PAPER_EPOCHS, PRESET_EPOCHS, scaled_decay_epochs
+from pccl_agent.run_records import (
+    DEFAULT_RECORDS,
+    eval_paths,
+    is_complete,
+    is_record,
+    record_all,
+    restore_record,
+    write_record,
+)
 
 METHODS = {"ddpg": "none", "pccl": "pccl"}
 """Method -> ``train --curriculum``: the multi-goal DDPG baseline at fixed e_m, and PCCL."""
@@ -289,16 +302,6 @@ def source_commit() -> dict[str, str | bool]:
     return {"commit": commit, "dirty": dirty}
 
 
-def eval_paths(run_dir: Path) -> dict[str, Path]:
-    return {"kinematic": run_dir / "eval_kinematic.json",
-            "standin": run_dir / "eval_real_standin.json"}
-
-
-def is_complete(run_dir: Path) -> bool:
-    return (run_dir / "summary.json").exists() and all(
-        p.exists() for p in eval_paths(run_dir).values())
-
-
 def _same_training(spec: RunSpec, run_dir: Path, eval_episodes: int) -> bool:
     """Whether the complete run in ``run_dir`` was made by exactly ``spec``'s commands: the
     same train arguments (bar the folder) and evaluations of as many goals."""
@@ -415,12 +418,39 @@ class _Job:
                 self.proc.kill()
 
 
+def restore_grid_records(grid: Grid, root: Path, records: Path,
+                         eval_episodes: int = EVAL_EPISODES) -> list[str]:
+    """Restore the record of every spec not begun under ``root`` whose record was made by
+    the same training and evaluations; return what was restored. A record that differs
+    (another code's defaults, another eval size) is left alone and said so: the run is
+    trained afresh."""
+    restored = []
+    for spec in grid.specs:
+        run_dir, record = root / grid.name / spec.name, records / grid.name / spec.name
+        if run_dir.exists() or not is_record(record):
+            continue
+        if not _same_training(spec, record, eval_episodes):
+            print(f"  record {record} is not this run's training (config or evaluation "
+                  f"size differ): training it afresh", flush=True)
+            continue
+        restore_record(record, run_dir)
+        restored.append(f"{grid.name}/{spec.name}")
+        print(f"  restore {grid.name}/{spec.name} from {record}", flush=True)
+    return restored
+
+
 def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES,
-             reuse: bool = True) -> list[str]:
+             reuse: bool = True, records: Path | None = None) -> list[str]:
     """Run every unfinished spec, ``jobs`` at a time; return the failures' descriptions.
-    With ``reuse``, a spec not begun whose identical run is complete in another grid
+    With ``records``, specs not begun are first restored from their records
+    (``restore_grid_records``) and every run that completes is recorded there. With
+    ``reuse``, a spec not begun whose identical run is complete in another grid
     (``find_identical_run``) gets a copy of it instead of a retraining."""
     out = root / grid.name
+    if records is not None:
+        restore_grid_records(grid, root, records, eval_episodes)
+        for name in record_all(root, records):  # runs finished before records existed
+            print(f"  record {name}", flush=True)
     if reuse:
         for spec in grid.specs:
             if not (out / spec.name).exists() and \
@@ -448,6 +478,9 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
                     status = f"FAILED ({job.failed})" if job.failed else "done"
                     if job.failed:
                         failures.append(f"{job.spec.name}: {job.failed}")
+                    elif records is not None and is_complete(job.run_dir):
+                        write_record(job.run_dir, records / grid.name / job.spec.name)
+                        status += f", recorded in {records / grid.name / job.spec.name}"
                     now = time.monotonic()
                     print(f"  {status} {job.spec.name} ({now - job.started:.0f} s for this "
                           f"run, {now - t0:.0f} s since the grid started)", flush=True)
@@ -490,6 +523,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                    help="runs at a time, one process each (default: the CPU count)")
     p.add_argument("--root", default="runs/experiments", help="where run folders go")
+    p.add_argument("--records", default=str(DEFAULT_RECORDS), metavar="DIR",
+                   help="committed run records: finished runs are recorded here and "
+                        "missing ones restored from here ('' for neither; default "
+                        "%(default)s)")
     p.add_argument("--report", default="docs/results", metavar="DIR",
                    help="write the report here when done ('' for none)")
     return p
@@ -526,13 +563,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"experiments: {exc}", file=sys.stderr)
         return 2
     root = Path(args.root)
-    failures = run_grid(grid, root, args.jobs, args.eval_episodes, reuse=not args.no_reuse)
+    records = Path(args.records) if args.records else None
+    failures = run_grid(grid, root, args.jobs, args.eval_episodes, reuse=not args.no_reuse,
+                        records=records)
     for failure in failures:
         print(f"experiments: FAILED {failure}", file=sys.stderr)
     if args.report:
         from pccl_agent.report import write_report
 
-        write_report(root, Path(args.report))
+        write_report(root, Path(args.report), records=records)
     return 1 if failures else 0
 
 

@@ -3,16 +3,20 @@
 Reads the run folders ``experiments`` wrote (``<root>/<grid>/<run>/``: provenance.json,
 config.yaml, metrics.csv, summary.json, eval_kinematic.json, eval_real_standin.json) and
 writes ``<out>/README.md``, one Fig. 3 PNG per paper grid and ``<out>/summary.json``.
-Only what the runs measured goes in: a run without its final evaluations is listed as
-unfinished and left out of the tables.
+A run with no folder there is read from its committed record (``run_records``,
+``<records>/<grid>/<run>/``, the same files with metrics.csv gzipped), so a fresh clone
+rebuilds the report the repository shows. Only what the runs measured goes in: a run
+without its final evaluations is listed as unfinished and left out of the tables.
 
-Usage: python -m pccl_agent.report [--root runs/experiments] [--out docs/results]
+Usage: python -m pccl_agent.report [--root runs/experiments] [--records docs/results/runs]
+                                   [--out docs/results]
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
 import math
 import platform
@@ -24,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from pccl_agent.run_records import DEFAULT_RECORDS, EVAL_FILES, read_metrics_text
 
 LADDER = (0.01, 0.02, 0.05, 0.10)
 PAPER_TABLE_II_S = {("dense", "ddpg"): 22 * 3600 + 29 * 60 + 6, ("sparse", "ddpg"): 52.5 * 3600,
@@ -73,28 +79,38 @@ def _read_json(path: Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()) if path.exists() else None
 
 
-def load_runs(grid_dir: Path) -> list[Run]:
-    """Every run folder of a grid that has its provenance (started by ``experiments``)."""
-    runs = []
-    for path in sorted(p for p in grid_dir.iterdir() if (p / "provenance.json").exists()):
-        provenance = json.loads((path / "provenance.json").read_text())
-        config_path = path / "config.yaml"
-        if not config_path.exists():
-            continue
-        spec = provenance["spec"]
-        run = Run(path, spec["group"], spec["reward"], int(spec["seed"]),
-                  yaml.safe_load(config_path.read_text()), provenance)
-        if (path / "metrics.csv").exists():
-            with (path / "metrics.csv").open(newline="") as fh:
-                run.metrics = list(csv.DictReader(fh))
-        run.summary = _read_json(path / "summary.json")
-        for which, name in (("kinematic", "eval_kinematic.json"),
-                            ("standin", "eval_real_standin.json")):
-            data = _read_json(path / name)
-            if data is not None:
-                run.evals[which] = data
-        runs.append(run)
-    return runs
+def _load_run(path: Path) -> Run | None:
+    """A run folder or a run record (``run_records``) as a Run; None without a config."""
+    config_path = path / "config.yaml"
+    if not config_path.exists():
+        return None
+    provenance = json.loads((path / "provenance.json").read_text())
+    spec = provenance["spec"]
+    run = Run(path, spec["group"], spec["reward"], int(spec["seed"]),
+              yaml.safe_load(config_path.read_text()), provenance)
+    if (metrics := read_metrics_text(path)) is not None:
+        run.metrics = list(csv.DictReader(io.StringIO(metrics)))
+    run.summary = _read_json(path / "summary.json")
+    for which, name in EVAL_FILES.items():
+        data = _read_json(path / name)
+        if data is not None:
+            run.evals[which] = data
+    return run
+
+
+def load_runs(grid_dir: Path, records_dir: Path | None = None) -> list[Run]:
+    """Every run of a grid that has its provenance (started by ``experiments``): the run
+    folders under ``grid_dir``, and the records under ``records_dir`` of runs that have no
+    folder there (a fresh clone has only the records)."""
+    def runs_in(directory: Path | None) -> dict[str, Path]:
+        if directory is None or not directory.is_dir():
+            return {}
+        return {p.name: p for p in directory.iterdir()
+                if not p.name.startswith(".") and (p / "provenance.json").exists()}
+
+    paths = {**runs_in(records_dir), **runs_in(grid_dir)}  # a run folder wins over a record
+    runs = [_load_run(paths[name]) for name in sorted(paths)]
+    return [run for run in runs if run is not None]
 
 
 # -- statistics ----------------------------------------------------------------------------
@@ -520,17 +536,28 @@ def _grid_order(path: Path) -> tuple[int, int, str]:
     return (0, -epochs, name)
 
 
-def write_report(root: Path, out: Path) -> Path:
-    """Write ``out/README.md``, the figures and ``out/summary.json``; return the README."""
+def _report_command(root: Path, records: Path | None, out: Path) -> str:
+    where = f" --records {records}" if records is not None else " --records ''"
+    return f"python -m pccl_agent.report --root {root}{where} --out {out}"
+
+
+def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
+    """Write ``out/README.md``, the figures and ``out/summary.json`` from the run folders
+    under ``root`` and, for runs without one, their records under ``records``; return the
+    README."""
     out.mkdir(parents=True, exist_ok=True)
-    grids = sorted((p for p in root.iterdir() if p.is_dir()), key=_grid_order) \
-        if root.exists() else []
+    names = {p.name for base in (root, records) if base is not None and base.is_dir()
+             for p in base.iterdir() if p.is_dir() and not p.name.startswith(".")}
+    grids = sorted((root / name for name in names), key=_grid_order)
     machine = machine_facts()
     lines = ["# Results: reproducing PCCL (Fig. 3, Tables II and III) and going beyond", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
-             f"`python -m pccl_agent.report --root {root} --out {out}` from the run folders "
-             "that `python -m pccl_agent.experiments` wrote. Every number below is read from "
-             "those runs; nothing is typed in by hand except the paper's own numbers.", "",
+             f"`{_report_command(root, records, out)}` from the run folders that "
+             "`python -m pccl_agent.experiments` wrote"
+             + (f" and, for runs without one here, their committed records in `{records}`"
+                if records is not None else "") +
+             ". Every number below is read from those runs; nothing is typed in by hand "
+             "except the paper's own numbers.", "",
              f"Machine: {machine['cpu']}, {machine['cores']} cores, Python "
              f"{machine['python']}, " + ", ".join(f"{k} {v}" for k, v in machine.items()
                                                    if k not in ("cpu", "cores", "python")),
@@ -541,7 +568,7 @@ def write_report(root: Path, out: Path) -> Path:
     sections: list[str] = []
     headlines: list[str] = []
     for grid in grids:
-        runs = load_runs(grid)
+        runs = load_runs(grid, records / grid.name if records is not None else None)
         if not runs:
             continue
         if grid.name.startswith("paper"):
@@ -568,12 +595,18 @@ def write_report(root: Path, out: Path) -> Path:
                   "policy; each caption names the run, the goal and the final error.", ""]
     if not summary["grids"]:
         lines += [f"No experiment runs under `{root}` yet: run `make experiments`.", ""]
+    snapshots = sorted((d for d in out.iterdir() if (d / "README.md").exists()), reverse=True)
+    if snapshots:
+        lines += ["## Earlier reports", "",
+                  "Kept as they were generated; their run folders are gone (see each one's "
+                  "first lines), so they are not rebuilt here:", "",
+                  *(f"- [`{d.name}/`]({d.name}/README.md)" for d in snapshots), ""]
     lines += [DIFFERENCES, "## Regenerate", "",
               "```", "make experiments                 # the full grid (resumable)",
               "python -m pccl_agent.experiments --quick    # ~10 min first look",
               "python -m pccl_agent.experiments --recipe precise --seeds 5   # the grid on "
               "the precise preset",
-              f"python -m pccl_agent.report --root {root} --out {out}", "```", ""]
+              _report_command(root, records, out), "```", ""]
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     readme = out / "README.md"
     readme.write_text("\n".join(lines))
@@ -584,13 +617,18 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="report", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--root", default="runs/experiments", help="the experiments' run folders")
+    p.add_argument("--records", default=str(DEFAULT_RECORDS), metavar="DIR",
+                   help="committed run records, read for runs with no folder under --root "
+                        "('' for none; default %(default)s)")
     p.add_argument("--out", default="docs/results", help="where the report goes")
     args = p.parse_args(argv)
-    if not Path(args.root).is_dir():
-        print(f"report: no run folder '{args.root}' (run the experiments first)",
-              file=sys.stderr)
+    root, records = Path(args.root), Path(args.records) if args.records else None
+    if not root.is_dir() and (records is None or not records.is_dir()):
+        print(f"report: no run folder '{root}' and no records"
+              + (f" in '{records}'" if records is not None else "")
+              + " (run the experiments first)", file=sys.stderr)
         return 2
-    print(f"wrote {write_report(Path(args.root), Path(args.out))}")
+    print(f"wrote {write_report(root, Path(args.out), records)}")
     return 0
 
 

@@ -1,0 +1,103 @@
+"""Run records (``run_records``): what a finished run leaves in git, and how it comes back.
+
+Synthetic run folders here (the files ``experiments`` writes, with made-up numbers); the real
+grid's records are tested in test_experiments.py on really trained tiny runs.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+from pathlib import Path
+
+import pytest
+
+from pccl_agent import run_records
+from pccl_agent.run_records import (
+    is_complete,
+    is_record,
+    read_metrics_text,
+    record_all,
+    restore_record,
+    write_record,
+)
+
+METRICS = "epoch,epsilon,eval_success\n0,0.05,\n1,0.05,0.25\n"
+
+
+def make_run(path: Path, *, evaluated: bool = True) -> Path:
+    path.mkdir(parents=True)
+    (path / "provenance.json").write_text(json.dumps(
+        {"commit": "0" * 40, "dirty": False,
+         "spec": {"group": "dense/pccl", "reward": "dense", "curriculum": "pccl", "seed": 0,
+                  "epochs": 2, "sets": []}}))
+    (path / "config.yaml").write_text("train:\n  epochs: 2\n")
+    (path / "metrics.csv").write_text(METRICS)
+    (path / "summary.json").write_text('{"env_steps": 2000}')
+    (path / "checkpoint.pt").write_bytes(b"x" * 1000)
+    if evaluated:
+        for name in run_records.EVAL_FILES.values():
+            (path / name).write_text('{"episodes": 4, "results": []}')
+    return path
+
+
+def test_a_record_holds_the_small_files_and_the_metrics_gzipped(tmp_path: Path) -> None:
+    run = make_run(tmp_path / "runs" / "paper" / "dense-pccl-s0")
+    record = tmp_path / "records" / "paper" / "dense-pccl-s0"
+    write_record(run, record)
+    assert is_record(record)
+    assert sorted(p.name for p in record.iterdir()) == sorted(
+        [*run_records.RECORD_FILES, "metrics.csv.gz"])  # no checkpoint, no logs
+    assert gzip.decompress((record / "metrics.csv.gz").read_bytes()).decode() == METRICS
+    assert read_metrics_text(record) == read_metrics_text(run) == METRICS
+    first = (record / "metrics.csv.gz").read_bytes()
+    write_record(run, record)  # rewriting an unchanged run changes no byte
+    assert (record / "metrics.csv.gz").read_bytes() == first
+    assert [p.name for p in record.parent.iterdir()] == ["dense-pccl-s0"]  # no staging left
+
+
+def test_an_unfinished_run_is_refused_and_nothing_is_written(tmp_path: Path) -> None:
+    run = make_run(tmp_path / "run", evaluated=False)
+    with pytest.raises(ValueError, match="not a complete experiment run"):
+        write_record(run, tmp_path / "records" / "g" / "run")
+    assert not (tmp_path / "records").exists()
+
+
+def test_restore_makes_a_complete_run_that_says_where_it_came_from(tmp_path: Path) -> None:
+    record = tmp_path / "records" / "paper" / "dense-pccl-s0"
+    write_record(make_run(tmp_path / "run"), record)
+    restored = tmp_path / "fresh" / "paper" / "dense-pccl-s0"
+    restore_record(record, restored)
+    assert is_complete(restored) and (restored / "metrics.csv").read_bytes() == METRICS.encode()
+    assert not (restored / "checkpoint.pt").exists()
+    provenance = json.loads((restored / "provenance.json").read_text())
+    assert provenance["restored_from_record"] == str(record)
+    assert provenance["commit"] == "0" * 40
+    with pytest.raises(FileExistsError):  # never over a run folder
+        restore_record(record, restored)
+    (record / "summary.json").unlink()
+    with pytest.raises(ValueError, match="not a whole run record"):
+        restore_record(record, tmp_path / "elsewhere")
+    assert not (tmp_path / "elsewhere").exists()
+
+
+def test_record_all_records_each_complete_run_once(tmp_path: Path) -> None:
+    root, records = tmp_path / "runs", tmp_path / "records"
+    make_run(root / "paper" / "dense-pccl-s0")
+    make_run(root / "paper" / "dense-ddpg-s0", evaluated=False)  # still training
+    assert record_all(root, records) == ["paper/dense-pccl-s0"]
+    assert record_all(root, records) == []
+    restore_record(records / "paper" / "dense-pccl-s0", root / "copy" / "dense-pccl-s0")
+    assert record_all(root, records) == []  # a restored run is its record already
+
+
+def test_cli_records_and_refuses_a_missing_root(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture) -> None:
+    make_run(tmp_path / "runs" / "paper" / "dense-pccl-s0")
+    args = ["--root", str(tmp_path / "runs"), "--records", str(tmp_path / "records")]
+    assert run_records.main(args) == 0
+    assert "recorded paper/dense-pccl-s0" in capsys.readouterr().out
+    assert run_records.main(["--root", str(tmp_path / "nope"), "--records",
+                             str(tmp_path / "r")]) == 2
+    assert "no run folder" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
