@@ -8,6 +8,7 @@ skip/resume logic, the report and summary.json it feeds, and a render of its pol
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +19,7 @@ import yaml
 
 from pccl_agent import experiments, report, run_records
 from pccl_agent.experiments import Grid, RunSpec, commands_for, is_complete, run_grid
+from pccl_agent.machine import cpu_model
 from pccl_agent.train import build_parser, resolve_config
 
 TINY = ("train.eval_goals=4", "train.checkpoint_every=1")
@@ -127,6 +129,8 @@ def test_tiny_grid_trains_evaluates_and_is_not_redone(tiny_grid) -> None:
         assert is_complete(run)
         provenance = json.loads((run / "provenance.json").read_text())
         assert len(provenance["commit"]) == 40 or provenance["commit"] == "unknown"
+        assert provenance["machine"]["cpu"] == cpu_model()
+        assert provenance["machine"]["cores"] == str(os.cpu_count())
         assert provenance["spec"]["group"] == spec.group
         standin = json.loads((run / "eval_real_standin.json").read_text())
         assert standin["arm_mode"] == "dynamic"
@@ -332,3 +336,24 @@ def test_a_record_of_another_training_is_not_restored(tiny_grid, tmp_path: Path,
     assert experiments.restore_grid_records(grid, fresh, records, eval_episodes=5) == []
     assert experiments.restore_grid_records(grid, fresh, records, eval_episodes=4) == [
         f"{grid.name}/{s.name}" for s in grid.specs]
+
+
+@pytest.mark.slow
+def test_runs_from_two_machines_are_flagged_beside_the_wall_times(tiny_grid,
+                                                                   tmp_path: Path) -> None:
+    root, grid, _ = tiny_grid
+    copy = tmp_path / "root"
+    subprocess.run(["cp", "-r", str(root), str(copy)], check=True)
+    report.write_report(copy, tmp_path / "one")
+    text = (tmp_path / "one" / "README.md").read_text()
+    assert f"| {cpu_model()} |" in text and "machines**" not in text
+    provenance_path = copy / grid.name / "dense-ddpg-s0" / "provenance.json"
+    provenance = json.loads(provenance_path.read_text())
+    provenance["machine"]["cpu"] = "Another CPU"
+    provenance_path.write_text(json.dumps(provenance))
+    report.write_report(copy, tmp_path / "two")
+    text = (tmp_path / "two" / "README.md").read_text()
+    assert "**These runs trained on 2 machines**" in text
+    cell = json.loads((tmp_path / "two" / "summary.json").read_text())[
+        "grids"]["paper-2ep"]["cells"]["dense/ddpg"]
+    assert cell["machines"] == ["Another CPU"]

@@ -38,6 +38,7 @@ from pathlib import Path
 import yaml
 
 from pccl_agent.config import PAPER_EPOCHS, PRESET_EPOCHS, scaled_decay_epochs
+from pccl_agent.machine import machine_facts
 from pccl_agent.run_records import (
     DEFAULT_RECORDS,
     eval_paths,
@@ -396,8 +397,9 @@ class _Job:
         if self.log is None:
             self.log = (self.run_dir / "experiment.log").open("a")
             provenance = self.run_dir / "provenance.json"
-            if not provenance.exists():  # the commit that started the run
-                provenance.write_text(json.dumps({**source_commit(), "spec": {
+            if not provenance.exists():  # the commit and machine that started the run
+                provenance.write_text(json.dumps({
+                    **source_commit(), "machine": machine_facts(), "spec": {
                     "group": self.spec.group, "reward": self.spec.reward,
                     "curriculum": self.spec.curriculum, "seed": self.spec.seed,
                     "epochs": self.spec.epochs, "sets": list(self.spec.sets)}}, indent=2))

@@ -19,7 +19,6 @@ import csv
 import io
 import json
 import math
-import platform
 import statistics
 import sys
 import time
@@ -29,6 +28,7 @@ from typing import Any
 
 import yaml
 
+from pccl_agent.machine import machine_facts
 from pccl_agent.run_records import DEFAULT_RECORDS, EVAL_FILES, read_metrics_text
 
 LADDER = (0.01, 0.02, 0.05, 0.10)
@@ -160,6 +160,12 @@ def first_reach(run: Run, threshold: float) -> dict[str, float] | None:
     return None
 
 
+def run_machine(run: Run) -> str:
+    """The CPU a run trained on, from its provenance (runs before 2026-12-17 did not
+    record it)."""
+    return run.provenance.get("machine", {}).get("cpu", "not recorded")
+
+
 def cell_summary(runs: list[Run]) -> dict[str, Any]:
     """The summary.json entry of one group (all its complete runs)."""
     done = [r for r in runs if r.complete]
@@ -179,8 +185,9 @@ def cell_summary(runs: list[Run]) -> dict[str, Any]:
         "unfinished": [r.path.name for r in runs if not r.complete],
         "config": done[0].config if done else None,
         "runs": [{"folder": r.path.name, "seed": r.seed, "epochs": r.epochs_run,
-                  "commit": r.provenance["commit"],
+                  "commit": r.provenance["commit"], "machine": run_machine(r),
                   "reused_from": r.provenance.get("reused_from")} for r in done],
+        "machines": sorted({run_machine(r) for r in done}),
     }
     out["reach"] = {}
     for threshold in REACH_THRESHOLDS:
@@ -263,27 +270,6 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
 
 
 # -- markdown ------------------------------------------------------------------------------
-def machine_facts() -> dict[str, str]:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import os
-
-    versions = {}
-    for module in ("numpy", "torch", "mujoco", "pinocchio"):
-        try:
-            versions[module] = __import__(module).__version__
-        except Exception:
-            continue
-    return {"cpu": cpu, "cores": str(os.cpu_count()), "python": platform.python_version(),
-            **versions}
-
-
 def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str], dict]:
     by_cell: dict[tuple[str, str], list[Run]] = {}
     for r in runs:
@@ -327,6 +313,11 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
               "five trainings and test sessions): it moves by up to ~2x with that load, so it "
               "ranks methods only as far as docs/benchmarks.md's idle-machine figures agree; "
               "env steps (Fig. 3) do not depend on the load.", ""]
+    machines = sorted({m for c in cells.values() for m in c["machines"]})
+    if len(machines) > 1:
+        lines += [f"**These runs trained on {len(machines)} machines** ("
+                  + "; ".join(machines) + ", see the runs table): wall times compare only "
+                  "between runs of one machine.", ""]
     lines += reach_table(cells)
     lines += ["### Table III: success of the final policies at e_m (100 fresh goals)", "",
               "| method | dense sim | dense stand-in | sparse sim | sparse stand-in | "
@@ -405,12 +396,13 @@ def runs_table(cells: dict[str, dict]) -> list[str]:
     resolved config of each is its config.yaml, and the first of each group is in
     summary.json)."""
     lines = ["<details><summary>Runs behind these numbers</summary>", "",
-             "| group | run folder | seed | epochs | commit |", "|---|---|---|---|---|"]
+             "| group | run folder | seed | epochs | commit | trained on |",
+             "|---|---|---|---|---|---|"]
     for name, c in cells.items():
         for r in c["runs"]:
             copied = f" (copy of {r['reused_from']})" if r.get("reused_from") else ""
             lines.append(f"| {name} | {r['folder']}{copied} | {r['seed']} | {r['epochs']} | "
-                         f"{r['commit'][:10]} |")
+                         f"{r['commit'][:10]} | {r['machine']} |")
     return [*lines, "", "</details>", ""]
 
 
