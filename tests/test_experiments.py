@@ -309,6 +309,15 @@ def test_finished_runs_are_recorded_and_a_fresh_root_restores_not_retrains(
         assert provenance["restored_from_record"] == str(records / grid.name / spec.name)
     # a restored run is not recorded again over its own record
     assert run_records.record_all(fresh, records) == []
+    # another grid's identical cell is copied from the record, on a root that has nothing
+    spec = grid.specs[1]
+    again = Grid("paper-again-2ep", [spec])
+    other_root = tmp_path / "other-clone-runs"
+    assert run_grid(again, other_root, jobs=1, eval_episodes=4, records=records) == []
+    copied = other_root / again.name / spec.name
+    assert is_complete(copied) and not (copied / "experiment.log").exists()
+    assert json.loads((copied / "provenance.json").read_text())["reused_from"] == str(
+        records / grid.name / spec.name)
     # the report from the records alone is the report from the run folders
     report.write_report(tmp_path / "no-runs", tmp_path / "from-records", records=records)
     report.write_report(root, tmp_path / "from-runs")

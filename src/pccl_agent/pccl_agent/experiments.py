@@ -320,25 +320,35 @@ def _same_training(spec: RunSpec, run_dir: Path, eval_episodes: int) -> bool:
                for p in eval_paths(run_dir).values())
 
 
-def find_identical_run(spec: RunSpec, root: Path, eval_episodes: int = EVAL_EPISODES
-                       ) -> Path | None:
-    """A complete run under ``root/<grid>/`` that ``spec`` would only repeat (the same
-    training and evaluations), e.g. an ablation row that is also a cell of a recipe's grid."""
-    for provenance in sorted(root.glob("*/*/provenance.json")):
+def find_identical_run(spec: RunSpec, root: Path, eval_episodes: int = EVAL_EPISODES,
+                       records: Path | None = None) -> Path | None:
+    """A complete run under ``root/<grid>/`` (or, failing that, a record under
+    ``records/<grid>/``) that ``spec`` would only repeat (the same training and
+    evaluations), e.g. an ablation row that is also a cell of a recipe's grid."""
+    candidates = sorted(root.glob("*/*/provenance.json"))
+    if records is not None:
+        candidates += sorted(records.glob("*/*/provenance.json"))
+    for provenance in candidates:
         run_dir = provenance.parent
-        if is_complete(run_dir) and (run_dir / "config.yaml").exists() and \
+        if not run_dir.name.startswith(".") and is_complete(run_dir) and \
+                (run_dir / "config.yaml").exists() and \
                 _same_training(spec, run_dir, eval_episodes):
             return run_dir
     return None
 
 
 def adopt_run(source: Path, dest: Path, spec: RunSpec, root: Path) -> None:
-    """Copy the finished run ``source`` to ``dest`` as ``spec``'s: its provenance keeps the
-    commit that trained it and says where it came from; nothing is retrained."""
-    shutil.copytree(source, dest, ignore=shutil.ignore_patterns("train.lock"))
-    provenance = json.loads((source / "provenance.json").read_text())
+    """Copy the finished run (or run record) ``source`` to ``dest`` as ``spec``'s: its
+    provenance keeps the commit that trained it and says where it came from; nothing is
+    retrained."""
+    if (source / "metrics.csv").exists():
+        shutil.copytree(source, dest, ignore=shutil.ignore_patterns("train.lock"))
+    else:  # a record: its metrics are gzipped
+        restore_record(source, dest)
+    provenance = json.loads((dest / "provenance.json").read_text())
     provenance["spec"]["group"] = spec.group
-    provenance["reused_from"] = str(source.relative_to(root))
+    provenance["reused_from"] = str(source.relative_to(root)) \
+        if source.is_relative_to(root) else str(source)
     (dest / "provenance.json").write_text(json.dumps(provenance, indent=2))
 
 
@@ -456,10 +466,10 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
     if reuse:
         for spec in grid.specs:
             if not (out / spec.name).exists() and \
-                    (source := find_identical_run(spec, root, eval_episodes)) is not None:
+                    (source := find_identical_run(spec, root, eval_episodes,
+                                                  records)) is not None:
                 adopt_run(source, out / spec.name, spec, root)
-                print(f"  reuse {source.relative_to(root)} as {grid.name}/{spec.name}",
-                      flush=True)
+                print(f"  reuse {source} as {grid.name}/{spec.name}", flush=True)
     todo = [s for s in grid.specs if not is_complete(out / s.name)]
     print(f"experiments: {grid.name}: {len(grid.specs)} runs, {len(grid.specs) - len(todo)} "
           f"already complete, {jobs} at a time, under {out}", flush=True)
