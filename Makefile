@@ -44,7 +44,7 @@ bench: $(STAMP)
 experiments: $(STAMP)
 	$(PY) -m pccl_agent.experiments $(ARGS)
 
-## Rebuild docs/results/ from the run folders under runs/experiments.
+## Rebuild docs/results/ from the run folders under runs/experiments and the records in docs/results/runs.
 report: $(STAMP)
 	$(PY) -m pccl_agent.report $(ARGS)
 

@@ -51,7 +51,7 @@ def test_the_precise_recipe_grid_is_the_presets_rows_and_their_baselines() -> No
 def test_recipe_is_refused_for_the_ablation_grid(capsys: pytest.CaptureFixture,
                                                  tmp_path: Path) -> None:
     args = ["--grid", "ablations", "--recipe", "precise", "--root", str(tmp_path),
-            "--report", ""]
+            "--records", str(tmp_path / "records"), "--report", ""]
     assert experiments.main(args) == 2
     assert "--recipe is for the paper grid" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
@@ -81,7 +81,8 @@ def test_unknown_ablation_and_bad_counts_are_refused(capsys: pytest.CaptureFixtu
                                                      tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="unknown ablation"):
         experiments.ablation_grid(1, 10, 10, ["no-such-row"])
-    safe = ["--root", str(tmp_path), "--report", ""]  # a regression must not run a grid
+    # a regression must not run a grid, nor touch the repository's records
+    safe = ["--root", str(tmp_path), "--records", str(tmp_path / "records"), "--report", ""]
     assert experiments.main(["--seeds", "0", *safe]) == 2
     assert "--seeds must be >= 1" in capsys.readouterr().err
     assert experiments.main(["--grid", "ablations", "--only", "nope", *safe]) == 2
@@ -275,13 +276,15 @@ def test_render_refuses_bad_arguments(capsys: pytest.CaptureFixture, tmp_path: P
 
 
 def test_report_cli_without_runs_says_so(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
-    assert report.main(["--root", str(tmp_path / "missing"), "--out", str(tmp_path)]) == 2
+    assert report.main(["--root", str(tmp_path / "missing"), "--records",
+                        str(tmp_path / "no-records"), "--out", str(tmp_path)]) == 2
     assert "run the experiments first" in capsys.readouterr().err
 
 
 def test_list_prints_every_ablation_row(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     # --root/--report point at tmp_path so that a broken --list cannot start a real grid
-    assert experiments.main(["--list", "--root", str(tmp_path), "--report", ""]) == 0
+    assert experiments.main(["--list", "--root", str(tmp_path), "--records", "",
+                             "--report", ""]) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in experiments.ABLATIONS)
     assert list(tmp_path.iterdir()) == []  # nothing ran
@@ -345,6 +348,15 @@ def test_a_record_of_another_training_is_not_restored(tiny_grid, tmp_path: Path,
     assert experiments.restore_grid_records(grid, fresh, records, eval_episodes=5) == []
     assert experiments.restore_grid_records(grid, fresh, records, eval_episodes=4) == [
         f"{grid.name}/{s.name}" for s in grid.specs]
+    # the other training, once done, does not replace the record it was refused
+    record = records / grid.name / grid.specs[0].name
+    before = {p.name: p.read_bytes() for p in record.iterdir()}
+    other_run = tmp_path / "other-run"
+    subprocess.run(["cp", "-r", str(root / grid.name / grid.specs[0].name), str(other_run)],
+                   check=True)
+    (other_run / "metrics.csv").write_text("epoch\n0\n")
+    assert experiments.record_run(other_run, record).startswith("not recorded")
+    assert {p.name: p.read_bytes() for p in record.iterdir()} == before
 
 
 @pytest.mark.slow

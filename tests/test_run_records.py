@@ -51,7 +51,7 @@ def test_a_record_holds_the_small_files_and_the_metrics_gzipped(tmp_path: Path) 
     assert gzip.decompress((record / "metrics.csv.gz").read_bytes()).decode() == METRICS
     assert read_metrics_text(record) == read_metrics_text(run) == METRICS
     first = (record / "metrics.csv.gz").read_bytes()
-    write_record(run, record)  # rewriting an unchanged run changes no byte
+    write_record(run, record, replace=True)  # rewriting an unchanged run changes no byte
     assert (record / "metrics.csv.gz").read_bytes() == first
     assert [p.name for p in record.parent.iterdir()] == ["dense-pccl-s0"]  # no staging left
 
@@ -87,8 +87,25 @@ def test_record_all_records_each_complete_run_once(tmp_path: Path) -> None:
     make_run(root / "paper" / "dense-ddpg-s0", evaluated=False)  # still training
     assert record_all(root, records) == ["paper/dense-pccl-s0"]
     assert record_all(root, records) == []
-    restore_record(records / "paper" / "dense-pccl-s0", root / "copy" / "dense-pccl-s0")
-    assert record_all(root, records) == []  # a restored run is its record already
+    restore_record(records / "paper" / "dense-pccl-s0", root / "paper-copy" / "dense-pccl-s0")
+    # a restored run elsewhere (another grid's cell) has no record at its own place yet
+    assert record_all(root, records) == ["paper-copy/dense-pccl-s0"]
+    # a staging folder an interrupted restore left behind is not a run
+    make_run(root / "paper" / ".dense-ddpg-s1-x1y2")
+    assert record_all(root, records) == []
+
+
+def test_a_record_is_never_replaced_unless_asked(tmp_path: Path) -> None:
+    record = tmp_path / "records" / "paper" / "dense-pccl-s0"
+    write_record(make_run(tmp_path / "run"), record)
+    other = make_run(tmp_path / "other")
+    (other / "metrics.csv").write_text("epoch\n0\n")
+    with pytest.raises(FileExistsError, match="not replaced"):
+        write_record(other, record)
+    assert read_metrics_text(record) == METRICS
+    write_record(other, record, replace=True)
+    assert read_metrics_text(record) == "epoch\n0\n"
+    assert [p.name for p in record.parent.iterdir()] == ["dense-pccl-s0"]
 
 
 def test_cli_records_and_refuses_a_missing_root(tmp_path: Path,

@@ -443,12 +443,26 @@ def restore_grid_records(grid: Grid, root: Path, records: Path,
             continue
         if not _same_training(spec, record, eval_episodes):
             print(f"  record {record} is not this run's training (config or evaluation "
-                  f"size differ): training it afresh", flush=True)
+                  f"size differ): training it afresh; the record is kept, not replaced",
+                  flush=True)
             continue
         restore_record(record, run_dir)
         restored.append(f"{grid.name}/{spec.name}")
         print(f"  restore {grid.name}/{spec.name} from {record}", flush=True)
     return restored
+
+
+def record_run(run_dir: Path, record_dir: Path) -> str:
+    """Record a run that just completed (or was copied); return what happened, for the log.
+    A failure to record is reported, never raised: it must not stop the other runs."""
+    try:
+        write_record(run_dir, record_dir)
+    except FileExistsError:
+        return (f"not recorded: {record_dir} holds another training's record, kept (delete "
+                "it to record this run)")
+    except (ValueError, OSError) as exc:
+        return f"not recorded: {exc}"
+    return f"recorded in {record_dir}"
 
 
 def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES,
@@ -469,7 +483,9 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
                     (source := find_identical_run(spec, root, eval_episodes,
                                                   records)) is not None:
                 adopt_run(source, out / spec.name, spec, root)
-                print(f"  reuse {source} as {grid.name}/{spec.name}", flush=True)
+                recorded = "" if records is None else \
+                    ", " + record_run(out / spec.name, records / grid.name / spec.name)
+                print(f"  reuse {source} as {grid.name}/{spec.name}{recorded}", flush=True)
     todo = [s for s in grid.specs if not is_complete(out / s.name)]
     print(f"experiments: {grid.name}: {len(grid.specs)} runs, {len(grid.specs) - len(todo)} "
           f"already complete, {jobs} at a time, under {out}", flush=True)
@@ -491,8 +507,8 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
                     if job.failed:
                         failures.append(f"{job.spec.name}: {job.failed}")
                     elif records is not None and is_complete(job.run_dir):
-                        write_record(job.run_dir, records / grid.name / job.spec.name)
-                        status += f", recorded in {records / grid.name / job.spec.name}"
+                        status += ", " + record_run(job.run_dir,
+                                                    records / grid.name / job.spec.name)
                     now = time.monotonic()
                     print(f"  {status} {job.spec.name} ({now - job.started:.0f} s for this "
                           f"run, {now - t0:.0f} s since the grid started)", flush=True)

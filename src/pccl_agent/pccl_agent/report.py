@@ -313,7 +313,7 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
               "five trainings and test sessions): it moves by up to ~2x with that load, so it "
               "ranks methods only as far as docs/benchmarks.md's idle-machine figures agree; "
               "env steps (Fig. 3) do not depend on the load.", ""]
-    machines = sorted({m for c in cells.values() for m in c["machines"]})
+    machines = sorted({m for c in cells.values() for m in c["machines"]} - {"not recorded"})
     if len(machines) > 1:
         lines += [f"**These runs trained on {len(machines)} machines** ("
                   + "; ".join(machines) + ", see the runs table): wall times compare only "
@@ -514,7 +514,8 @@ DIFFERENCES = """## Where we differ from the paper, and the choices it leaves op
   N(0, 0.1) (Table I names "epsilon-greedy" without values).
 - **Evaluation**: 100 goals from a seed stream disjoint from training's, the same goals for
   every evaluation of a run; the final evaluation is a fresh `evaluate` of the last checkpoint.
-- **Wall time** is this machine's, with two runs sharing its two cores (one each).
+- **Wall time** is that of the machine each run trained on (its grid's runs table), with two
+  runs sharing its two cores (one each).
 """
 
 
@@ -550,10 +551,10 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
                 if records is not None else "") +
              ". Every number below is read from those runs; nothing is typed in by hand "
              "except the paper's own numbers.", "",
-             f"Machine: {machine['cpu']}, {machine['cores']} cores, Python "
+             f"Report made on: {machine['cpu']}, {machine['cores']} cores, Python "
              f"{machine['python']}, " + ", ".join(f"{k} {v}" for k, v in machine.items()
-                                                   if k not in ("cpu", "cores", "python")),
-             ""]
+                                                   if k not in ("cpu", "cores", "python"))
+             + ". The machine each run trained on is in its grid's runs table.", ""]
     summary: dict[str, Any] = {"generated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
                                                                time.gmtime()),
                                "machine": machine, "ladder": list(LADDER), "grids": {}}

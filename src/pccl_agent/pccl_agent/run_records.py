@@ -15,6 +15,7 @@ missing. A restored run has no checkpoint: it can be reported, not rendered or r
     python -m pccl_agent.run_records --root runs/experiments --records docs/results/runs
 
 records every complete run folder that has no record yet (``experiments`` does this itself).
+A record is never replaced by a run of the same name: delete it first to re-record.
 """
 
 from __future__ import annotations
@@ -62,17 +63,24 @@ def read_metrics_text(run_or_record: Path) -> str | None:
     return None
 
 
-def write_record(run_dir: Path, record_dir: Path) -> None:
-    """Record the complete run ``run_dir`` as ``record_dir`` (replacing an older record).
+def write_record(run_dir: Path, record_dir: Path, replace: bool = False) -> None:
+    """Record the complete run ``run_dir`` as ``record_dir``.
 
-    Written to a sibling temporary folder and renamed into place, so an interrupted call
-    leaves either the old record or the new one, never a mix."""
+    An existing record is never replaced unless ``replace`` says so (``FileExistsError``):
+    a committed record is measured data, and a run of another training that happens to
+    share its name (another --eval-episodes, another code's defaults) must not erase it.
+    Written to a sibling temporary folder and renamed into place (the old record moved
+    aside first and deleted last), so an interrupted call leaves a whole record, old or new.
+    """
     if not is_complete(run_dir) or not (run_dir / "provenance.json").exists() or \
             not (run_dir / "config.yaml").exists() or not (run_dir / METRICS).exists():
         raise ValueError(f"{run_dir} is not a complete experiment run (it needs its "
                          f"provenance, config, metrics, summary and both evaluations)")
+    if record_dir.exists() and not replace:
+        raise FileExistsError(f"{record_dir} exists; a record is not replaced unless asked")
     record_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{record_dir.name}-", dir=record_dir.parent))
+    retired = None
     try:
         for name in RECORD_FILES:
             shutil.copy2(run_dir / name, staging / name)
@@ -80,11 +88,17 @@ def write_record(run_dir: Path, record_dir: Path) -> None:
         (staging / METRICS_GZ).write_bytes(
             gzip.compress((run_dir / METRICS).read_bytes(), compresslevel=9, mtime=0))
         if record_dir.exists():
-            shutil.rmtree(record_dir)
+            retired = Path(tempfile.mkdtemp(prefix=f".{record_dir.name}-old-",
+                                            dir=record_dir.parent))
+            record_dir.rename(retired / record_dir.name)
         staging.rename(record_dir)
     finally:
         if staging.exists():
             shutil.rmtree(staging)
+        if retired is not None:
+            if not record_dir.exists():  # the new one never arrived: put the old one back
+                (retired / record_dir.name).rename(record_dir)
+            shutil.rmtree(retired)
 
 
 def restore_record(record_dir: Path, run_dir: Path) -> None:
@@ -110,16 +124,21 @@ def restore_record(record_dir: Path, run_dir: Path) -> None:
 
 
 def record_all(root: Path, records: Path) -> list[str]:
-    """Record every complete run under ``root/<grid>/<run>/`` that has no record yet (a
-    restored run already is one); return the ``grid/run`` names recorded."""
+    """Record every complete run under ``root/<grid>/<run>/`` that has no record yet; return
+    the ``grid/run`` names recorded. Runs that cannot be recorded (no metrics, no config)
+    are said so on stderr and skipped."""
     written = []
     for provenance in sorted(root.glob("*/*/provenance.json")):
         run_dir = provenance.parent
-        name = f"{run_dir.parent.name}/{run_dir.name}"
-        if "restored_from_record" in json.loads(provenance.read_text()):
+        if run_dir.name.startswith("."):  # a staging folder of an interrupted restore
             continue
-        if is_complete(run_dir) and not is_record(records / name):
-            write_record(run_dir, records / name)
+        name = f"{run_dir.parent.name}/{run_dir.name}"
+        if is_complete(run_dir) and not (records / name).exists():
+            try:
+                write_record(run_dir, records / name)
+            except (ValueError, OSError) as exc:
+                print(f"run_records: {name} not recorded: {exc}", file=sys.stderr)
+                continue
             written.append(name)
     return written
 
