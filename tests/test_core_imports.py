@@ -63,6 +63,8 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.reacher",
     "pccl_agent.experiments",
     "pccl_agent.report",
+    "pccl_agent.run_records",
+    "pccl_agent.machine",
     "pccl_agent.affinity",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
