@@ -54,6 +54,7 @@ def test_a_record_holds_the_small_files_and_the_metrics_gzipped(tmp_path: Path) 
     write_record(run, record, replace=True)  # rewriting an unchanged run changes no byte
     assert (record / "metrics.csv.gz").read_bytes() == first
     assert [p.name for p in record.parent.iterdir()] == ["dense-pccl-s0"]  # no staging left
+    assert record.stat().st_mode & 0o777 == 0o755
 
 
 def test_an_unfinished_run_is_refused_and_nothing_is_written(tmp_path: Path) -> None:

@@ -504,14 +504,16 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
                 if not job.advance():
                     running.remove(job)
                     status = f"FAILED ({job.failed})" if job.failed else "done"
+                    recorded = ""
                     if job.failed:
                         failures.append(f"{job.spec.name}: {job.failed}")
                     elif records is not None and is_complete(job.run_dir):
-                        status += ", " + record_run(job.run_dir,
-                                                    records / grid.name / job.spec.name)
+                        recorded = ", " + record_run(job.run_dir,
+                                                     records / grid.name / job.spec.name)
                     now = time.monotonic()
                     print(f"  {status} {job.spec.name} ({now - job.started:.0f} s for this "
-                          f"run, {now - t0:.0f} s since the grid started)", flush=True)
+                          f"run, {now - t0:.0f} s since the grid started){recorded}",
+                          flush=True)
             time.sleep(0.5)
     finally:
         for job in running:

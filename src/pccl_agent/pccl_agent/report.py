@@ -309,8 +309,9 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
         paper = [fmt_duration(PAPER_TABLE_II_S[(r, method)]) for r in ("dense", "sparse")]
         lines.append(f"| {METHOD_LABEL[method]} | {here[0]} | {here[1]} | {paper[0]} | "
                      f"{paper[1]} |")
-    lines += ["", "Each run's own wall time, with whatever else shared the 2 cores then (up to "
-              "five trainings and test sessions): it moves by up to ~2x with that load, so it "
+    lines += ["", "Each run's own wall time, with whatever else shared its machine's cores "
+              "then (the other run of its pair, test sessions): it moves by up to ~2x with "
+              "that load, so it "
               "ranks methods only as far as docs/benchmarks.md's idle-machine figures agree; "
               "env steps (Fig. 3) do not depend on the load.", ""]
     machines = sorted({m for c in cells.values() for m in c["machines"]} - {"not recorded"})

@@ -80,6 +80,7 @@ def write_record(run_dir: Path, record_dir: Path, replace: bool = False) -> None
         raise FileExistsError(f"{record_dir} exists; a record is not replaced unless asked")
     record_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{record_dir.name}-", dir=record_dir.parent))
+    staging.chmod(0o755)  # mkdtemp's 0700 would make a record private to its writer
     retired = None
     try:
         for name in RECORD_FILES:
@@ -110,6 +111,7 @@ def restore_record(record_dir: Path, run_dir: Path) -> None:
         raise FileExistsError(f"{run_dir} exists; a record never overwrites a run folder")
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{run_dir.name}-", dir=run_dir.parent))
+    staging.chmod(0o755)
     try:
         for name in RECORD_FILES:
             shutil.copy2(record_dir / name, staging / name)
