@@ -312,6 +312,41 @@ def test_state_dict_round_trip_weights_only(normalize: bool) -> None:
         DDPG(OBS + 1, ACT, cfg).load_state_dict(state)
 
 
+@pytest.mark.parametrize("algorithm", ["ddpg", "td3", "sac"])
+@pytest.mark.parametrize("normalize", [False, True])
+def test_policy_state_is_the_actor_and_acts_identically(algorithm: str,
+                                                        normalize: bool) -> None:
+    """What a run record keeps: a fraction of the agent, acting bit for bit as it does."""
+    from pccl_agent.ddpg import POLICY_STATE_KEYS, make_agent
+
+    cfg = DDPGConfig(hidden=(64, 32), normalize_inputs=normalize, algorithm=algorithm)
+    rng = np.random.default_rng(0)
+    agent = make_agent(OBS, ACT, cfg, seed=1)
+    agent.update_normalizer(rng.standard_normal((50, OBS)) * 3 + 1)
+    for _ in range(3):
+        agent.update(make_batch(rng))
+    blob, whole = io.BytesIO(), io.BytesIO()
+    torch.save(agent.policy_state_dict(), blob)
+    torch.save(agent.state_dict(), whole)
+    assert len(blob.getvalue()) < 0.4 * len(whole.getvalue())
+    blob.seek(0)
+    state = torch.load(blob, weights_only=True)
+    assert tuple(state) == POLICY_STATE_KEYS
+    fresh = make_agent(OBS, ACT, cfg, seed=99)
+    fresh.load_policy_state(state)
+    obs = rng.standard_normal((7, OBS)).astype(np.float32)
+    np.testing.assert_array_equal(agent.act(obs), fresh.act(obs))
+    with pytest.raises(ValueError, match="dims"):
+        make_agent(OBS + 1, ACT, cfg).load_policy_state(state)
+    with pytest.raises(ValueError, match="hidden"):
+        make_agent(OBS, ACT, dataclasses.replace(cfg, hidden=(64, 16))).load_policy_state(state)
+    with pytest.raises(ValueError, match="normalize_inputs"):
+        make_agent(OBS, ACT, dataclasses.replace(cfg, normalize_inputs=not normalize)
+                   ).load_policy_state(state)
+    with pytest.raises((KeyError, ValueError)):  # not enough to resume training from
+        fresh.load_state_dict(state)
+
+
 def test_load_from_live_state_dict_shares_nothing() -> None:
     """Optimizer.load_state_dict alone would alias the Adam moments of both agents."""
     rng = np.random.default_rng(0)

@@ -245,6 +245,22 @@ def test_render_writes_fig1_of_a_trained_run(tiny_grid, tmp_path: Path) -> None:
     image = matplotlib.image.imread(out)
     assert image.shape[1] > 2 * image.shape[0]  # panels side by side
     assert np.std(image[..., :3]) > 0.05  # not a blank canvas
+    # the figure keeps the command that made it, and the report prints it
+    assert report.figure_command(out) == (
+        f"python -m pccl_agent.render --checkpoint {root / grid.name / 'dense-pccl-s0'} "
+        f"--out {out} --search 2 --size 160x120")
+    # a run record (its exported policy, no training checkpoint) renders the same reach
+    record_out = tmp_path / "fig1-record.png"
+    proc = subprocess.run([sys.executable, "-m", "pccl_agent.render", "--checkpoint",
+                           str(root.parent / "records" / grid.name / "dense-pccl-s0"),
+                           "--out", str(record_out), "--search", "2", "--size", "160x120"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split(": ", 1)[1] == (
+        subprocess.run([sys.executable, "-m", "pccl_agent.render", "--checkpoint",
+                        str(root / grid.name / "dense-pccl-s0"), "--out", str(out),
+                        "--search", "2", "--size", "160x120"], capture_output=True,
+                       text=True, timeout=120).stdout.split(": ", 1)[1])
 
 
 def test_render_frames_show_the_arm_and_the_goal() -> None:
@@ -302,16 +318,20 @@ def test_finished_runs_are_recorded_and_a_fresh_root_restores_not_retrains(
         assert run_records.read_metrics_text(record) == (
             root / grid.name / spec.name / "metrics.csv").read_bytes().decode()
         assert not (record / "checkpoint.pt").exists()
+        assert (record / "policy.pt").stat().st_size < 0.3 * (
+            root / grid.name / spec.name / "checkpoint.pt").stat().st_size
     fresh = tmp_path / "fresh-clone-runs"
     assert run_grid(grid, fresh, jobs=2, eval_episodes=4, records=records) == []
     for spec in grid.specs:
         run = fresh / grid.name / spec.name
         assert is_complete(run) and not (run / "checkpoint.pt").exists()  # nothing trained
+        assert (run / "policy.pt").read_bytes() == (
+            records / grid.name / spec.name / "policy.pt").read_bytes()
         assert not (run / "experiment.log").exists()
         provenance = json.loads((run / "provenance.json").read_text())
         assert provenance["restored_from_record"] == str(records / grid.name / spec.name)
     # a restored run is not recorded again over its own record
-    assert run_records.record_all(fresh, records) == []
+    assert run_records.record_all(fresh, records) == ([], [])
     # another grid's identical cell is copied from the record, on a root that has nothing
     spec = grid.specs[1]
     again = Grid("paper-again-2ep", [spec])
@@ -378,3 +398,53 @@ def test_runs_from_two_machines_are_flagged_beside_the_wall_times(tiny_grid,
     cell = json.loads((tmp_path / "two" / "summary.json").read_text())[
         "grids"]["paper-2ep"]["cells"]["dense/ddpg"]
     assert cell["machines"] == ["Another CPU"]
+
+
+@pytest.mark.slow
+def test_a_records_policy_gives_its_recorded_evaluations_again(tiny_grid,
+                                                               capsys: pytest.CaptureFixture
+                                                               ) -> None:
+    root, grid, _ = tiny_grid
+    records = root.parent / "records" / grid.name
+    assert run_records.main(["--verify", *(str(records / s.name) for s in grid.specs)]) == 0
+    out = capsys.readouterr().out
+    assert out.count("ok  ") == 2 * len(grid.specs) and "DIFF" not in out
+    # the exported policy acts exactly as the training checkpoint's actor
+    from pccl_agent.policy import load_policy
+
+    run, record = root / grid.name / "dense-pccl-s0", records / "dense-pccl-s0"
+    full, exported = load_policy(run), load_policy(record)
+    assert exported.checkpoint_path.name == "policy.pt" and exported.epoch == full.epoch
+    obs = np.random.default_rng(0).uniform(-1, 1, (32, full.task.obs_dim))
+    np.testing.assert_array_equal(full.agent.act(obs), exported.agent.act(obs))
+
+
+@pytest.mark.slow
+def test_a_changed_recorded_number_is_caught(tiny_grid, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture) -> None:
+    root, grid, _ = tiny_grid
+    record = tmp_path / "record"
+    subprocess.run(["cp", "-r", str(root.parent / "records" / grid.name / "dense-ddpg-s0"),
+                    str(record)], check=True)
+    kinematic = json.loads((record / "eval_kinematic.json").read_text())
+    kinematic["results"][0]["successes"] += 1
+    (record / "eval_kinematic.json").write_text(json.dumps(kinematic))
+    assert run_records.main(["--verify", str(record)]) == 1
+    out = capsys.readouterr().out
+    assert "DIFF" in out and "ok   " + str(record) + " standin" in out
+
+
+@pytest.mark.slow
+def test_records_made_before_policies_get_theirs_from_the_run(tiny_grid,
+                                                              tmp_path: Path) -> None:
+    root, grid, _ = tiny_grid
+    records = tmp_path / "records"
+    subprocess.run(["cp", "-r", str(root.parent / "records"), str(records)], check=True)
+    for spec in grid.specs:
+        (records / grid.name / spec.name / "policy.pt").unlink()
+    other = records / grid.name / grid.specs[0].name
+    (other / "summary.json").write_text("{}")  # a record another run made: left alone
+    written, policies = run_records.record_all(root, records)
+    assert written == [] and policies == [f"{grid.name}/{grid.specs[1].name}"]
+    assert not (other / "policy.pt").exists()
+    assert run_records.record_all(root, records) == ([], [])

@@ -26,6 +26,8 @@ METRICS = "epoch,epsilon,eval_success\n0,0.05,\n1,0.05,0.25\n"
 
 
 def make_run(path: Path, *, evaluated: bool = True) -> Path:
+    """A complete run's files without a checkpoint (records of real policies are tested on
+    the trained tiny grid in test_experiments.py)."""
     path.mkdir(parents=True)
     (path / "provenance.json").write_text(json.dumps(
         {"commit": "0" * 40, "dirty": False,
@@ -34,7 +36,6 @@ def make_run(path: Path, *, evaluated: bool = True) -> Path:
     (path / "config.yaml").write_text("train:\n  epochs: 2\n")
     (path / "metrics.csv").write_text(METRICS)
     (path / "summary.json").write_text('{"env_steps": 2000}')
-    (path / "checkpoint.pt").write_bytes(b"x" * 1000)
     if evaluated:
         for name in run_records.EVAL_FILES.values():
             (path / name).write_text('{"episodes": 4, "results": []}')
@@ -47,7 +48,7 @@ def test_a_record_holds_the_small_files_and_the_metrics_gzipped(tmp_path: Path) 
     write_record(run, record)
     assert is_record(record)
     assert sorted(p.name for p in record.iterdir()) == sorted(
-        [*run_records.RECORD_FILES, "metrics.csv.gz"])  # no checkpoint, no logs
+        [*run_records.RECORD_FILES, "metrics.csv.gz"])  # no checkpoint here, so no policy
     assert gzip.decompress((record / "metrics.csv.gz").read_bytes()).decode() == METRICS
     assert read_metrics_text(record) == read_metrics_text(run) == METRICS
     first = (record / "metrics.csv.gz").read_bytes()
@@ -86,14 +87,14 @@ def test_record_all_records_each_complete_run_once(tmp_path: Path) -> None:
     root, records = tmp_path / "runs", tmp_path / "records"
     make_run(root / "paper" / "dense-pccl-s0")
     make_run(root / "paper" / "dense-ddpg-s0", evaluated=False)  # still training
-    assert record_all(root, records) == ["paper/dense-pccl-s0"]
-    assert record_all(root, records) == []
+    assert record_all(root, records) == (["paper/dense-pccl-s0"], [])
+    assert record_all(root, records) == ([], [])
     restore_record(records / "paper" / "dense-pccl-s0", root / "paper-copy" / "dense-pccl-s0")
     # a restored run elsewhere (another grid's cell) has no record at its own place yet
-    assert record_all(root, records) == ["paper-copy/dense-pccl-s0"]
+    assert record_all(root, records) == (["paper-copy/dense-pccl-s0"], [])
     # a staging folder an interrupted restore left behind is not a run
     make_run(root / "paper" / ".dense-ddpg-s1-x1y2")
-    assert record_all(root, records) == []
+    assert record_all(root, records) == ([], [])
 
 
 def test_a_record_is_never_replaced_unless_asked(tmp_path: Path) -> None:
@@ -119,3 +120,48 @@ def test_cli_records_and_refuses_a_missing_root(tmp_path: Path,
                              str(tmp_path / "r")]) == 2
     assert "no run folder" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_checkpoint_that_cannot_be_exported_records_nothing(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture
+                                                              ) -> None:
+    run = make_run(tmp_path / "runs" / "paper" / "dense-pccl-s0")
+    (run / "checkpoint.pt").write_bytes(b"x" * 1000)  # truncated / foreign
+    records = tmp_path / "records"
+    with pytest.raises(ValueError, match="policy cannot be exported"):
+        write_record(run, records / "paper" / "dense-pccl-s0")
+    assert list((records / "paper").iterdir()) == []  # no record, no staging folder
+    assert record_all(tmp_path / "runs", records) == ([], [])
+    assert "not recorded" in capsys.readouterr().err
+
+
+def test_same_run_compares_summary_and_evaluations(tmp_path: Path) -> None:
+    run = make_run(tmp_path / "run")
+    record = tmp_path / "records" / "g" / "run"
+    write_record(run, record)
+    assert run_records.same_run(run, record)
+    assert not run_records.add_policy(run, record)  # the run has no checkpoint or policy
+    (run / "summary.json").write_text('{"env_steps": 2001}')
+    assert not run_records.same_run(run, record)
+
+
+def test_compare_results_wants_equal_successes_and_close_errors() -> None:
+    rung = {"epsilon": 0.05, "successes": 3, "mean_pos_err": 0.1, "median_pos_err": 0.1,
+            "mean_orient_err": 0.2, "median_orient_err": 0.2}
+    assert run_records.compare_results([rung], [dict(rung, mean_pos_err=0.1 + 1e-9)]) == []
+    assert run_records.compare_results([rung], [dict(rung, successes=4)]) == [
+        "epsilon 0.05: 4 successes, recorded 3"]
+    assert "median_orient_err" in run_records.compare_results(
+        [rung], [dict(rung, median_orient_err=0.3)])[0]
+    assert run_records.compare_results([rung], [dict(rung, epsilon=0.02)]) == [
+        "the precisions differ"]
+
+
+def test_verify_refuses_a_record_without_a_policy(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture) -> None:
+    record = tmp_path / "records" / "g" / "run"
+    write_record(make_run(tmp_path / "run"), record)
+    assert run_records.main(["--verify", str(record)]) == 2
+    assert "has no policy.pt" in capsys.readouterr().err
+    assert run_records.main(["--verify", str(tmp_path / "nothing")]) == 2
+    assert "not a whole run record" in capsys.readouterr().err

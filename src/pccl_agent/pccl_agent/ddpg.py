@@ -44,6 +44,8 @@ logger = logging.getLogger(__name__)
 BATCH_KEYS = ("obs", "action", "reward", "next_obs", "done")
 STAT_KEYS = ("critic_loss", "actor_loss", "q_mean")
 ALGORITHMS = ("ddpg", "td3", "sac")
+POLICY_STATE_KEYS = ("obs_dim", "act_dim", "seed", "config", "actor", "normalizer")
+"""What a policy-only state (``DDPG.policy_state_dict``) keeps of the agent's state."""
 
 
 @dataclass
@@ -365,8 +367,25 @@ class DDPG:
             "normalizer": norm,
         }
 
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Restore from ``state_dict()``; dimensions and hidden sizes must match."""
+    def policy_state_dict(self) -> dict[str, Any]:
+        """The acting half of ``state_dict()``: dimensions, config, actor and input
+        normalizer, ~0.6 MB where the whole agent is ~5 MB. Enough to act, evaluate and
+        render (``load_policy_state``); not to train on (no critic, no optimizers)."""
+        full = DDPG.state_dict(self)
+        return {k: full[k] for k in POLICY_STATE_KEYS}
+
+    def load_policy_state(self, state: Mapping[str, Any]) -> None:
+        """Load the actor and normalizer of a ``policy_state_dict()`` (or a whole
+        ``state_dict()``); dimensions, hidden sizes and normalization must match. The
+        critic, targets and optimizers keep their fresh values: such an agent acts, it
+        must not be trained on."""
+        self._check_compatible(state)
+        self.actor.load_state_dict(state["actor"])
+        if self.normalizer is not None:
+            self.normalizer.load_state_dict(state["normalizer"])
+        self.sync_policy()
+
+    def _check_compatible(self, state: Mapping[str, Any]) -> None:
         if (int(state["obs_dim"]), int(state["act_dim"])) != (self.obs_dim, self.act_dim):
             raise ValueError(
                 f"checkpoint dims ({state['obs_dim']}, {state['act_dim']}) do not match "
@@ -377,6 +396,10 @@ class DDPG:
             raise ValueError(f"checkpoint hidden {hidden} != agent hidden {self.config.hidden}")
         if (state["normalizer"] is None) != (self.normalizer is None):
             raise ValueError("checkpoint and agent disagree on normalize_inputs")
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore from ``state_dict()``; dimensions and hidden sizes must match."""
+        self._check_compatible(state)
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
         self.actor_target.load_state_dict(state["actor_target"])

@@ -79,8 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
                "Exit codes: 0 done, 2 bad arguments or an unusable checkpoint/config.",
     )
     p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
-                   help="a run folder (its checkpoint.pt and config.yaml) or a checkpoint "
-                        "file with config.yaml beside it")
+                   help="a run folder (its checkpoint.pt and config.yaml), a committed "
+                        "run record (docs/results/runs/<grid>/<run>: its policy.pt and "
+                        "config.yaml) or a checkpoint file with config.yaml beside it")
     p.add_argument("--episodes", type=int, default=100,
                    help="goals (= episodes) per precision (default 100)")
     p.add_argument("--epsilon", type=float, default=None,

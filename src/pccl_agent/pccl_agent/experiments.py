@@ -475,8 +475,11 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
     out = root / grid.name
     if records is not None:
         restore_grid_records(grid, root, records, eval_episodes)
-        for name in record_all(root, records):  # runs finished before records existed
+        written, policies = record_all(root, records)  # runs recorded before this code
+        for name in written:
             print(f"  record {name}", flush=True)
+        for name in policies:
+            print(f"  add the policy to the record of {name}", flush=True)
     if reuse:
         for spec in grid.specs:
             if not (out / spec.name).exists() and \

@@ -6,6 +6,11 @@ checkpoint is read with ``torch.load(weights_only=True)`` (``checkpoint.load_che
 so a crafted file is refused before any of its code can run, and the network is checked
 against the task the run's ``config.yaml`` describes, so a policy is never fed inputs of
 another encoding.
+
+A run folder has the training checkpoint (``checkpoint.pt``, ~5 MB: everything needed to
+resume). ``export_policy`` writes its acting half, ``policy.pt`` (~0.6 MB: actor and input
+normalizer), which is what a committed run record keeps, so a fresh clone can evaluate,
+render and serve every reported policy without its training machine.
 """
 
 from __future__ import annotations
@@ -16,14 +21,17 @@ from typing import Any
 
 import numpy as np
 
-from pccl_agent.checkpoint import CheckpointError, load_checkpoint
+from pccl_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from pccl_agent.config import ConfigError, ExperimentConfig, apply_overrides, load_yaml
 from pccl_agent.ddpg import DDPG, make_agent
 from pccl_agent.task import ReachTask
 from pccl_msgs_py.arm import ArmState
 
 CHECKPOINT_NAME = "checkpoint.pt"
+POLICY_NAME = "policy.pt"
 CONFIG_NAME = "config.yaml"
+POLICY_KIND = "policy-only"
+"""``kind`` of an exported policy file: it can act, not resume training."""
 
 
 class PolicyError(CheckpointError):
@@ -32,9 +40,14 @@ class PolicyError(CheckpointError):
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
-    """``RUN_DIR`` -> ``RUN_DIR/checkpoint.pt``; a file path is returned as it is."""
+    """``RUN_DIR`` -> ``RUN_DIR/checkpoint.pt``, or ``RUN_DIR/policy.pt`` where the folder
+    has only the exported policy (a run record); a file path is returned as it is."""
     path = Path(path)
-    return path / CHECKPOINT_NAME if path.is_dir() else path
+    if not path.is_dir():
+        return path
+    if not (path / CHECKPOINT_NAME).exists() and (path / POLICY_NAME).exists():
+        return path / POLICY_NAME
+    return path / CHECKPOINT_NAME
 
 
 @dataclass
@@ -110,7 +123,7 @@ def load_policy(path: str | Path, config_path: str | Path | None = None) -> Trai
     _check_agent_state(agent_state, task, ckpt)
     try:
         agent = make_agent(task.obs_dim, task.act_dim, config.ddpg)
-        agent.load_state_dict(agent_state)
+        agent.load_policy_state(agent_state)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise PolicyError(f"{ckpt}: the agent state does not fit the run's config "
                           f"({type(exc).__name__}: {exc})") from exc
@@ -118,3 +131,23 @@ def load_policy(path: str | Path, config_path: str | Path | None = None) -> Trai
     epoch = state.get("epoch", 0)
     return TrainedPolicy(config, task, agent, ckpt,
                          int(epoch) if isinstance(epoch, int) else 0)
+
+
+def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
+    """Write the acting half of a training checkpoint (a run folder or a file) to ``out``
+    (a file, or a folder that gets ``policy.pt``), atomically; returns the file written.
+
+    The policy is loaded first (``load_policy``: config beside the checkpoint, network fits
+    the task), so a broken checkpoint raises CheckpointError and writes nothing.
+    """
+    policy = load_policy(checkpoint)
+    out = Path(out)
+    target = out / POLICY_NAME if out.is_dir() else out
+    state = load_checkpoint(policy.checkpoint_path)
+    save_checkpoint(target, {
+        "kind": POLICY_KIND,
+        "epoch": policy.epoch,
+        "env_steps": state.get("env_steps"),
+        "agent": policy.agent.policy_state_dict(),
+    })
+    return target

@@ -20,6 +20,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported anywhere
 
 import argparse
 import math
+import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,8 @@ from pathlib import Path
 import numpy as np
 
 EXIT_OK, EXIT_USAGE, EXIT_NO_GL = 0, 2, 3
+COMMAND_KEY = "Comment"
+"""The PNG text chunk that holds the command a figure was made by (``report`` reads it)."""
 ARM_RGBA = (0.62, 0.72, 0.82, 1.0)
 TABLE_RGBA = (0.55, 0.52, 0.47, 1.0)
 
@@ -141,7 +144,10 @@ def render_frames(reach: Reach, indices: list[int], width: int, height: int
     return images
 
 
-def compose(images: list[np.ndarray], titles: list[str], caption: str, out: Path) -> None:
+def compose(images: list[np.ndarray], titles: list[str], caption: str, out: Path,
+            command: str = "") -> None:
+    """The panels side by side under ``caption``, as a PNG whose text chunks keep the
+    caption and the ``command`` that made it (the report prints it beside the figure)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -156,7 +162,10 @@ def compose(images: list[np.ndarray], titles: list[str], caption: str, out: Path
         ax.axis("off")
     fig.suptitle(caption, fontsize=9)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
+    metadata = {"Software": "pccl_agent.render", "Description": caption}
+    if command:
+        metadata[COMMAND_KEY] = command
+    fig.savefig(out, dpi=120, metadata=metadata)
     plt.close(fig)
 
 
@@ -164,7 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="render", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
-                   help="a run folder (checkpoint.pt + config.yaml)")
+                   help="a run folder (checkpoint.pt + config.yaml), a run record "
+                        "(docs/results/runs/<grid>/<run>: policy.pt + config.yaml) or a "
+                        "checkpoint file with config.yaml beside it")
     p.add_argument("--out", default="docs/results/fig1.png", help="PNG to write")
     p.add_argument("--epsilon", type=float, default=None,
                    help="precision of the reach (default: the run's e_m)")
@@ -242,12 +253,15 @@ def main(argv: list[str] | None = None) -> int:
     titles = ["initial pose" if i == 0 else f"step {i}" for i in indices]
     titles[-1] = f"final, step {indices[-1]}" if len(indices) > 1 else titles[-1]
     outcome = "reached" if reach.success else "NOT reached"
-    caption = (f"{policy.checkpoint_path.parent.name} (epoch {policy.epoch}): goal {index} "
+    run = policy.checkpoint_path.parent
+    caption = (f"{run.parent.name}/{run.name} (epoch {policy.epoch}): goal {index} "
                f"{outcome} at epsilon {epsilon:g}; final error {100 * reach.final_pos_err:.1f} "
                f"cm / {reach.final_orient_err:.3f} rad. Goal: sphere + RGB axes; tool: small "
                "axes.")
     out = Path(args.out)
-    compose(images, titles, caption, out)
+    argv = sys.argv[1:] if argv is None else argv
+    compose(images, titles, caption, out, shlex.join(["python", "-m", "pccl_agent.render",
+                                                      *argv]))
     print(f"wrote {out}: {caption}")
     return EXIT_OK
 

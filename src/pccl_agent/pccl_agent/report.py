@@ -535,6 +535,22 @@ def _report_command(root: Path, records: Path | None, out: Path) -> str:
     return f"python -m pccl_agent.report --root {root}{where} --out {out}"
 
 
+FIGURE_COMMAND_KEY = "Comment"
+"""The PNG text chunk where ``render`` keeps the command that made a figure."""
+
+
+def figure_command(png: Path) -> str | None:
+    """The command ``render`` wrote into ``png``, or None (an older or foreign figure)."""
+    from PIL import Image  # matplotlib's own dependency
+
+    try:
+        with Image.open(png) as image:
+            command = getattr(image, "text", {}).get(FIGURE_COMMAND_KEY)
+    except OSError:
+        return None
+    return command if isinstance(command, str) and command.startswith("python -m ") else None
+
+
 def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
     """Write ``out/README.md``, the figures and ``out/summary.json`` from the run folders
     under ``root`` and, for runs without one, their records under ``records``; return the
@@ -583,10 +599,13 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
         lines += ["## Fig. 1: a trained policy reaching a goal", ""]
         for figure in figures:
             lines += [f"![Fig. 1]({figure.name})", ""]
-        lines += ["Made by `python -m pccl_agent.render --checkpoint <run folder> --out "
-                  f"{out}/fig1.png` (or another `fig1*.png`; MuJoCo offscreen, EGL): the "
+            if command := figure_command(figure):
+                lines += [f"`{figure.name}`: `{command}`", ""]
+        lines += ["Made by `python -m pccl_agent.render --checkpoint <run folder or record> "
+                  f"--out {out}/fig1.png` (or another `fig1*.png`; MuJoCo offscreen, EGL): the "
                   "initial pose, two intermediate steps and the final step of the greedy "
-                  "policy; each caption names the run, the goal and the final error.", ""]
+                  "policy; each caption names the run, the goal and the final error. A "
+                  "record's committed policy renders on a fresh clone.", ""]
     if not summary["grids"]:
         lines += [f"No experiment runs under `{root}` yet: run `make experiments`.", ""]
     snapshots = sorted((d for d in out.iterdir() if (d / "README.md").exists()), reverse=True)

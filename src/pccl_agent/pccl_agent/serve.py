@@ -113,8 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
                "Arguments after --ros-args go to rclpy (remaps, e.g. -r __ns:=/arm2).",
     )
     p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
-                   help="a run folder (its checkpoint.pt and config.yaml) or a checkpoint "
-                        "file with config.yaml beside it")
+                   help="a run folder (its checkpoint.pt and config.yaml), a committed "
+                        "run record (docs/results/runs/<grid>/<run>: its policy.pt and "
+                        "config.yaml) or a checkpoint file with config.yaml beside it")
     p.add_argument("--epsilon", type=float, default=None,
                    help="success precision (m and rad), also the policy's UVFA input "
                         "(default: the run's final precision e_m)")
