@@ -343,7 +343,10 @@ def test_policy_state_is_the_actor_and_acts_identically(algorithm: str,
     with pytest.raises(ValueError, match="normalize_inputs"):
         make_agent(OBS, ACT, dataclasses.replace(cfg, normalize_inputs=not normalize)
                    ).load_policy_state(state)
-    with pytest.raises((KeyError, ValueError)):  # not enough to resume training from
+    other = "sac" if algorithm != "sac" else "ddpg"
+    with pytest.raises(ValueError, match=f"of a {algorithm} agent, this agent is {other}"):
+        make_agent(OBS, ACT, dataclasses.replace(cfg, algorithm=other)).load_policy_state(state)
+    with pytest.raises(ValueError, match="policy-only"):  # not enough to resume training
         fresh.load_state_dict(state)
 
 

@@ -347,6 +347,7 @@ def test_finished_runs_are_recorded_and_a_fresh_root_restores_not_retrains(
     cells = [json.loads((tmp_path / out / "summary.json").read_text())["grids"]["paper-2ep"]
              for out in ("from-records", "from-runs")]
     assert cells[0] == cells[1]
+    assert "run_records --verify" in (tmp_path / "from-records" / "README.md").read_text()
     assert report.main(["--root", str(tmp_path / "no-runs"), "--records", str(records),
                         "--out", str(tmp_path / "cli")]) == 0
 
@@ -417,6 +418,44 @@ def test_a_records_policy_gives_its_recorded_evaluations_again(tiny_grid,
     assert exported.checkpoint_path.name == "policy.pt" and exported.epoch == full.epoch
     obs = np.random.default_rng(0).uniform(-1, 1, (32, full.task.obs_dim))
     np.testing.assert_array_equal(full.agent.act(obs), exported.agent.act(obs))
+    from pccl_agent.checkpoint import load_checkpoint
+
+    saved = load_checkpoint(run / "checkpoint.pt")["agent"]
+    assert load_checkpoint(record / "policy.pt")["agent"]["seed"] == saved["seed"]
+    with pytest.raises(ValueError, match="policy-only"):  # it cannot resume a training
+        exported.agent.load_state_dict(load_checkpoint(record / "policy.pt")["agent"])
+
+
+@pytest.mark.slow
+def test_a_policy_is_exported_only_at_the_evaluated_epoch(tiny_grid, tmp_path: Path) -> None:
+    from pccl_agent.checkpoint import CheckpointError
+    from pccl_agent.policy import PolicyError, export_policy
+
+    root, grid, _ = tiny_grid
+    run = root / grid.name / "dense-pccl-s0"
+    with pytest.raises(PolicyError, match="not the evaluated policy"):
+        export_policy(run, tmp_path / "p.pt", {"epoch": 3})  # a run extended since
+    assert not (tmp_path / "p.pt").exists()
+    with pytest.raises(CheckpointError, match=r"neither checkpoint\.pt"):
+        export_policy(tmp_path, tmp_path / "p.pt")
+
+
+@pytest.mark.slow
+def test_a_policy_swapped_between_records_is_caught(tiny_grid, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture) -> None:
+    root, grid, _ = tiny_grid
+    records = root.parent / "records" / grid.name
+    copies = {}
+    for spec in grid.specs:
+        copies[spec.name] = tmp_path / spec.name
+        subprocess.run(["cp", "-r", str(records / spec.name), str(copies[spec.name])],
+                       check=True)
+    a, b = copies.values()
+    (a / "policy.pt").write_bytes((records / b.name / "policy.pt").read_bytes())
+    (b / "policy.pt").write_bytes((records / a.name / "policy.pt").read_bytes())
+    assert run_records.main(["--verify", str(a), str(b)]) == 1
+    out = capsys.readouterr().out
+    assert out.count("DIFF") == 4, out  # both evaluations of both records
 
 
 @pytest.mark.slow
@@ -447,4 +486,7 @@ def test_records_made_before_policies_get_theirs_from_the_run(tiny_grid,
     written, policies = run_records.record_all(root, records)
     assert written == [] and policies == [f"{grid.name}/{grid.specs[1].name}"]
     assert not (other / "policy.pt").exists()
+    added = records / grid.name / grid.specs[1].name / "policy.pt"
+    assert added.read_bytes() == (
+        root.parent / "records" / grid.name / grid.specs[1].name / "policy.pt").read_bytes()
     assert run_records.record_all(root, records) == ([], [])

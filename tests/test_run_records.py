@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -38,7 +39,7 @@ def make_run(path: Path, *, evaluated: bool = True) -> Path:
     (path / "summary.json").write_text('{"env_steps": 2000}')
     if evaluated:
         for name in run_records.EVAL_FILES.values():
-            (path / name).write_text('{"episodes": 4, "results": []}')
+            (path / name).write_text('{"epoch": 2, "episodes": 4, "results": []}')
     return path
 
 
@@ -122,17 +123,35 @@ def test_cli_records_and_refuses_a_missing_root(tmp_path: Path,
     assert not (tmp_path / "r").exists()
 
 
-def test_a_checkpoint_that_cannot_be_exported_records_nothing(tmp_path: Path,
-                                                              capsys: pytest.CaptureFixture
-                                                              ) -> None:
+def test_a_checkpoint_that_cannot_be_exported_leaves_a_record_without_a_policy(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     run = make_run(tmp_path / "runs" / "paper" / "dense-pccl-s0")
     (run / "checkpoint.pt").write_bytes(b"x" * 1000)  # truncated / foreign
     records = tmp_path / "records"
-    with pytest.raises(ValueError, match="policy cannot be exported"):
-        write_record(run, records / "paper" / "dense-pccl-s0")
-    assert list((records / "paper").iterdir()) == []  # no record, no staging folder
-    assert record_all(tmp_path / "runs", records) == ([], [])
-    assert "not recorded" in capsys.readouterr().err
+    note = write_record(run, records / "paper" / "dense-pccl-s0")
+    assert note is not None and note.startswith("recorded without its policy: its policy "
+                                                "cannot be exported")
+    record = records / "paper" / "dense-pccl-s0"
+    assert is_record(record) and sorted(p.name for p in record.iterdir()) == sorted(
+        [*run_records.RECORD_FILES, "metrics.csv.gz"])  # the numbers, no half policy
+    assert [p.name for p in (records / "paper").iterdir()] == ["dense-pccl-s0"]
+    shutil.rmtree(record)  # start over: record_all says the same on stderr
+    assert record_all(tmp_path / "runs", records) == (["paper/dense-pccl-s0"], [])
+    assert "recorded without its policy" in capsys.readouterr().err
+    assert write_record(make_run(tmp_path / "bare"), tmp_path / "r2") == (
+        f"recorded without its policy: {tmp_path / 'bare'} has no checkpoint.pt or policy.pt")
+
+
+def test_a_run_held_by_a_train_process_is_not_recorded(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture) -> None:
+    from pccl_agent.run_lock import RunFolderLock
+
+    run = make_run(tmp_path / "runs" / "paper" / "dense-pccl-s0")
+    with RunFolderLock(run):  # e.g. a train --resume extending the run
+        assert record_all(tmp_path / "runs", tmp_path / "records") == ([], [])
+    assert "in use by another train process" in capsys.readouterr().err
+    assert record_all(tmp_path / "runs", tmp_path / "records") == (
+        ["paper/dense-pccl-s0"], [])
 
 
 def test_same_run_compares_summary_and_evaluations(tmp_path: Path) -> None:
@@ -148,20 +167,21 @@ def test_same_run_compares_summary_and_evaluations(tmp_path: Path) -> None:
 def test_compare_results_wants_equal_successes_and_close_errors() -> None:
     rung = {"epsilon": 0.05, "successes": 3, "mean_pos_err": 0.1, "median_pos_err": 0.1,
             "mean_orient_err": 0.2, "median_orient_err": 0.2}
-    assert run_records.compare_results([rung], [dict(rung, mean_pos_err=0.1 + 1e-9)]) == []
-    assert run_records.compare_results([rung], [dict(rung, successes=4)]) == [
+    compare = run_records.compare_results
+    assert compare([rung], [rung]) == ([], 0.0)
+    problems, drift = compare([rung], [dict(rung, mean_pos_err=0.1 + 2e-5)])
+    assert problems == [] and drift == pytest.approx(2e-5)  # another CPU's rounding
+    assert compare([rung], [dict(rung, successes=4)])[0] == [
         "epsilon 0.05: 4 successes, recorded 3"]
-    assert "median_orient_err" in run_records.compare_results(
-        [rung], [dict(rung, median_orient_err=0.3)])[0]
-    assert run_records.compare_results([rung], [dict(rung, epsilon=0.02)]) == [
-        "the precisions differ"]
+    assert "median_orient_err" in compare([rung], [dict(rung, median_orient_err=0.2003)])[0][0]
+    assert compare([rung], [dict(rung, epsilon=0.02)])[0] == ["the precisions differ"]
 
 
 def test_verify_refuses_a_record_without_a_policy(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture) -> None:
     record = tmp_path / "records" / "g" / "run"
     write_record(make_run(tmp_path / "run"), record)
-    assert run_records.main(["--verify", str(record)]) == 2
-    assert "has no policy.pt" in capsys.readouterr().err
-    assert run_records.main(["--verify", str(tmp_path / "nothing")]) == 2
-    assert "not a whole run record" in capsys.readouterr().err
+    # every record is tried, and each one that cannot be verified is named
+    assert run_records.main(["--verify", str(record), str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err
+    assert "has no policy.pt" in err and "not a whole run record" in err

@@ -386,6 +386,10 @@ class DDPG:
         self.sync_policy()
 
     def _check_compatible(self, state: Mapping[str, Any]) -> None:
+        algorithm = state["config"].get("algorithm", "ddpg")
+        if algorithm != self.config.algorithm:
+            raise ValueError(f"checkpoint is of a {algorithm} agent, this agent is "
+                             f"{self.config.algorithm}")
         if (int(state["obs_dim"]), int(state["act_dim"])) != (self.obs_dim, self.act_dim):
             raise ValueError(
                 f"checkpoint dims ({state['obs_dim']}, {state['act_dim']}) do not match "
@@ -399,6 +403,7 @@ class DDPG:
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore from ``state_dict()``; dimensions and hidden sizes must match."""
+        require_full_state(state)
         self._check_compatible(state)
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])
@@ -423,6 +428,13 @@ class DDPG:
                            seed=int(state["seed"]))
         agent.load_state_dict(state)
         return agent
+
+
+def require_full_state(state: Mapping[str, Any]) -> None:
+    """ValueError, said plainly, for a policy-only state where training needs the agent."""
+    if "critic" not in state:
+        raise ValueError("a policy-only state (an exported policy.pt) has no critic or "
+                         "optimizers: it can act, not resume training")
 
 
 def make_agent(obs_dim: int, act_dim: int, config: DDPGConfig | None = None,

@@ -456,13 +456,13 @@ def record_run(run_dir: Path, record_dir: Path) -> str:
     """Record a run that just completed (or was copied); return what happened, for the log.
     A failure to record is reported, never raised: it must not stop the other runs."""
     try:
-        write_record(run_dir, record_dir)
+        no_policy = write_record(run_dir, record_dir)
     except FileExistsError:
         return (f"not recorded: {record_dir} holds another training's record, kept (delete "
                 "it to record this run)")
     except (ValueError, OSError) as exc:
         return f"not recorded: {exc}"
-    return f"recorded in {record_dir}"
+    return f"recorded in {record_dir}" + (f" ({no_policy})" if no_policy else "")
 
 
 def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES,

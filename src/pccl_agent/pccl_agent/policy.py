@@ -23,7 +23,7 @@ import numpy as np
 
 from pccl_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from pccl_agent.config import ConfigError, ExperimentConfig, apply_overrides, load_yaml
-from pccl_agent.ddpg import DDPG, make_agent
+from pccl_agent.ddpg import DDPG, POLICY_STATE_KEYS, make_agent
 from pccl_agent.task import ReachTask
 from pccl_msgs_py.arm import ArmState
 
@@ -48,6 +48,15 @@ def resolve_checkpoint(path: str | Path) -> Path:
     if not (path / CHECKPOINT_NAME).exists() and (path / POLICY_NAME).exists():
         return path / POLICY_NAME
     return path / CHECKPOINT_NAME
+
+
+def _existing_checkpoint(path: str | Path) -> Path:
+    """``resolve_checkpoint``, with a folder that has neither file refused by name."""
+    ckpt = resolve_checkpoint(path)
+    if Path(path).is_dir() and not ckpt.exists():
+        raise CheckpointError(f"{path} has neither {CHECKPOINT_NAME} (a run folder) nor "
+                              f"{POLICY_NAME} (a run record): no policy to load")
+    return ckpt
 
 
 @dataclass
@@ -108,16 +117,20 @@ def _check_agent_state(agent_state: Any, task: ReachTask, where: Path) -> None:
 
 
 def load_policy(path: str | Path, config_path: str | Path | None = None) -> TrainedPolicy:
-    """Load the policy of a run folder or checkpoint file.
+    """Load the policy of a run folder, a run record or a checkpoint or policy file.
 
     ``config_path`` defaults to ``config.yaml`` beside the checkpoint. Raises
     CheckpointError (missing, truncated, corrupt, unsafe or foreign file) or its subclass
     PolicyError (no usable config, no agent state, network and task disagree).
     """
-    ckpt = resolve_checkpoint(path)
+    ckpt = _existing_checkpoint(path)
     cfg_path = Path(config_path) if config_path is not None else ckpt.parent / CONFIG_NAME
     state = load_checkpoint(ckpt)  # the weights_only load comes first: nothing runs before
-    config = load_run_config(cfg_path)
+    return _policy_from_state(state, ckpt, load_run_config(cfg_path))
+
+
+def _policy_from_state(state: dict[str, Any], ckpt: Path,
+                       config: ExperimentConfig) -> TrainedPolicy:
     task = ReachTask(config.task)
     agent_state = state.get("agent")
     _check_agent_state(agent_state, task, ckpt)
@@ -127,27 +140,36 @@ def load_policy(path: str | Path, config_path: str | Path | None = None) -> Trai
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise PolicyError(f"{ckpt}: the agent state does not fit the run's config "
                           f"({type(exc).__name__}: {exc})") from exc
-    agent.sync_policy()
     epoch = state.get("epoch", 0)
     return TrainedPolicy(config, task, agent, ckpt,
                          int(epoch) if isinstance(epoch, int) else 0)
 
 
-def export_policy(checkpoint: str | Path, out: str | Path) -> Path:
+def export_policy(checkpoint: str | Path, out: str | Path,
+                  expected: dict[str, int] | None = None) -> Path:
     """Write the acting half of a training checkpoint (a run folder or a file) to ``out``
     (a file, or a folder that gets ``policy.pt``), atomically; returns the file written.
 
-    The policy is loaded first (``load_policy``: config beside the checkpoint, network fits
-    the task), so a broken checkpoint raises CheckpointError and writes nothing.
+    The checkpoint must make a usable policy with the config beside it (as ``load_policy``
+    checks), and where ``expected`` names values (``epoch``, ``env_steps``) the checkpoint's
+    must equal them: a run record's policy must be the one its evaluations measured, not a
+    later checkpoint of a run resumed for more epochs. Otherwise CheckpointError (or
+    PolicyError) says why, and nothing is written. The agent state is copied as the
+    checkpoint has it (its seed and config included), less the critic and optimizers.
     """
-    policy = load_policy(checkpoint)
-    out = Path(out)
-    target = out / POLICY_NAME if out.is_dir() else out
-    state = load_checkpoint(policy.checkpoint_path)
+    ckpt = _existing_checkpoint(checkpoint)
+    state = load_checkpoint(ckpt)
+    _policy_from_state(state, ckpt, load_run_config(ckpt.parent / CONFIG_NAME))
+    for key, value in (expected or {}).items():
+        if state.get(key) != value:
+            raise PolicyError(f"{ckpt} is at {key} {state.get(key)}, but the evaluations "
+                              f"were of {key} {value}: it is not the evaluated policy")
+    target = Path(out)
+    target = target / POLICY_NAME if target.is_dir() else target
     save_checkpoint(target, {
         "kind": POLICY_KIND,
-        "epoch": policy.epoch,
+        "epoch": state.get("epoch"),
         "env_steps": state.get("env_steps"),
-        "agent": policy.agent.policy_state_dict(),
+        "agent": {k: state["agent"][k] for k in POLICY_STATE_KEYS},
     })
     return target

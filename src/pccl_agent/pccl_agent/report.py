@@ -572,6 +572,12 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
              f"{machine['python']}, " + ", ".join(f"{k} {v}" for k, v in machine.items()
                                                    if k not in ("cpu", "cores", "python"))
              + ". The machine each run trained on is in its grid's runs table.", ""]
+    if records is not None:
+        lines += ["Each recorded run's final policy is committed with its record "
+                  f"(`{records}/<grid>/<run>/policy.pt`): `python -m pccl_agent.run_records "
+                  f"--verify {records}/<grid>/<run>` evaluates it again with the recorded "
+                  "settings and says whether every success count below comes out the same.",
+                  ""]
     summary: dict[str, Any] = {"generated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
                                                                time.gmtime()),
                                "machine": machine, "ladder": list(LADDER), "grids": {}}

@@ -29,7 +29,10 @@ first to re-record.
     python -m pccl_agent.run_records --verify docs/results/runs/paper/dense-pccl-s0 ...
 
 runs both final evaluations of each record again on its committed policy, with the settings
-its evaluation files name, and says whether every success count matches (exit 1 if not).
+its evaluation files name, and says whether they come out the same: the same epoch, the
+same success count at every precision, and final errors within 0.1 mm / 0.1 mrad
+(``ERROR_TOLERANCE``: room for another CPU's rounding, none for another policy). Exit 1 if
+one differs, 2 if a record cannot be verified.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ import contextlib
 import gzip
 import io
 import json
+import math
 import shutil
 import sys
 import tempfile
@@ -82,8 +86,12 @@ def read_metrics_text(run_or_record: Path) -> str | None:
     return None
 
 
-def write_record(run_dir: Path, record_dir: Path, replace: bool = False) -> None:
-    """Record the complete run ``run_dir`` as ``record_dir``.
+def write_record(run_dir: Path, record_dir: Path, replace: bool = False) -> str | None:
+    """Record the complete run ``run_dir`` as ``record_dir``; return why the record has no
+    policy (the run has no usable checkpoint of the evaluated epoch), or None.
+
+    The measured numbers are recorded whatever becomes of the policy: a checkpoint that
+    cannot be exported leaves a record without ``policy.pt``, and the reason is returned.
 
     An existing record is never replaced unless ``replace`` says so (``FileExistsError``):
     a committed record is measured data, and a run of another training that happens to
@@ -107,7 +115,13 @@ def write_record(run_dir: Path, record_dir: Path, replace: bool = False) -> None
         # mtime=0: the same metrics give the same bytes, so an unchanged record is no diff.
         (staging / METRICS_GZ).write_bytes(
             gzip.compress((run_dir / METRICS).read_bytes(), compresslevel=9, mtime=0))
-        _copy_policy(run_dir, staging / POLICY)
+        try:
+            no_policy = None if _copy_policy(run_dir, staging / POLICY) else \
+                f"{run_dir} has no {CHECKPOINT} or {POLICY}"
+        except ValueError as exc:
+            no_policy = str(exc)
+            for leftover in (staging / POLICY, staging / f"{POLICY}.tmp"):
+                leftover.unlink(missing_ok=True)
         if record_dir.exists():
             retired = Path(tempfile.mkdtemp(prefix=f".{record_dir.name}-old-",
                                             dir=record_dir.parent))
@@ -120,18 +134,35 @@ def write_record(run_dir: Path, record_dir: Path, replace: bool = False) -> None
             if not record_dir.exists():  # the new one never arrived: put the old one back
                 (retired / record_dir.name).rename(record_dir)
             shutil.rmtree(retired)
+    return None if no_policy is None else f"recorded without its policy: {no_policy}"
+
+
+def _evaluated_progress(run_dir: Path) -> dict[str, int]:
+    """The epoch and env steps of the policy the run's final evaluations measured (both
+    evaluations name the epoch, the training summary the env steps); ValueError if the
+    files disagree or lack them."""
+    try:
+        epochs = {json.loads(p.read_text())["epoch"] for p in eval_paths(run_dir).values()}
+        env_steps = json.loads((run_dir / "summary.json").read_text())["env_steps"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"its evaluations or summary cannot be read ({exc})") from exc
+    if len(epochs) != 1:
+        raise ValueError(f"its two evaluations are of different epochs {sorted(epochs)}")
+    return {"epoch": epochs.pop(), "env_steps": env_steps}
 
 
 def _copy_policy(run_dir: Path, target: Path) -> bool:
     """Put the run's final policy at ``target``: exported from its training checkpoint, or
     copied where the run has only a policy (itself restored from a record). False if it
-    has neither. A checkpoint that cannot be exported raises ValueError with the reason."""
+    has neither. ValueError says why a checkpoint cannot be exported: unloadable, or not
+    at the epoch and env steps its evaluations measured (a run resumed for more epochs
+    since). Written atomically either way."""
     if (run_dir / CHECKPOINT).exists():
         from pccl_agent.checkpoint import CheckpointError  # torch: only when there is one
         from pccl_agent.policy import export_policy
 
         try:
-            export_policy(run_dir / CHECKPOINT, target)
+            export_policy(run_dir / CHECKPOINT, target, _evaluated_progress(run_dir))
         except CheckpointError as exc:
             raise ValueError(f"its policy cannot be exported: {exc}") from exc
         return True
@@ -154,7 +185,7 @@ def same_run(run_dir: Path, record_dir: Path) -> bool:
 def add_policy(run_dir: Path, record_dir: Path) -> bool:
     """Give ``record_dir`` (a record without a policy) the policy of ``run_dir``, the run it
     was made from; False (nothing written) if the record has one, the run is another one
-    or the run has no checkpoint or policy. The file is written atomically."""
+    or the run has no checkpoint or policy; ValueError as ``_copy_policy``."""
     if (record_dir / POLICY).exists() or not is_record(record_dir) or \
             not same_run(run_dir, record_dir):
         return False
@@ -189,24 +220,34 @@ def restore_record(record_dir: Path, run_dir: Path) -> None:
 def record_all(root: Path, records: Path) -> tuple[list[str], list[str]]:
     """Record every complete run under ``root/<grid>/<run>/`` that has no record yet, and
     give records without a policy the policy of the run folder they were made from; return
-    the ``grid/run`` names recorded and those given a policy. Runs that cannot be recorded
-    (no metrics, no config, a broken checkpoint) are said so on stderr and skipped."""
+    the ``grid/run`` names recorded and those given a policy. Each run folder is held with
+    its training lock meanwhile, and one a ``train`` process holds (a run resumed for more
+    epochs) is skipped. What cannot be done is said on stderr and skipped."""
+    from pccl_agent.run_lock import RunFolderBusyError, RunFolderLock
+
     written, policies = [], []
     for provenance in sorted(root.glob("*/*/provenance.json")):
         run_dir = provenance.parent
         if run_dir.name.startswith("."):  # a staging folder of an interrupted restore
             continue
         name = f"{run_dir.parent.name}/{run_dir.name}"
-        if not is_complete(run_dir):
+        record = records / name
+        if not is_complete(run_dir) or (record / POLICY).exists():
             continue
         try:
-            if not (records / name).exists():
-                write_record(run_dir, records / name)
-                written.append(name)
-            elif add_policy(run_dir, records / name):
-                policies.append(name)
+            with RunFolderLock(run_dir):
+                if not record.exists():
+                    note = write_record(run_dir, record)
+                    written.append(name)
+                    if note:
+                        print(f"run_records: {name} {note}", file=sys.stderr)
+                elif add_policy(run_dir, record):
+                    policies.append(name)
+        except RunFolderBusyError as exc:
+            print(f"run_records: {name} skipped: {exc}", file=sys.stderr)
         except (ValueError, OSError) as exc:
-            print(f"run_records: {name} not recorded: {exc}", file=sys.stderr)
+            what = "not recorded" if not record.exists() else "has no policy added"
+            print(f"run_records: {name} {what}: {exc}", file=sys.stderr)
     return written, policies
 
 
@@ -221,9 +262,10 @@ class Verdict:
 
 
 def _evaluate_args(record_dir: Path, recorded: dict, out: Path) -> list[str]:
-    """``evaluate`` arguments that repeat the evaluation ``recorded`` describes."""
+    """``evaluate`` arguments that repeat the evaluation ``recorded`` describes, on the
+    record's policy file itself (never a training checkpoint that may lie beside it)."""
     epsilons = [r["epsilon"] for r in recorded["results"]]
-    return ["--checkpoint", str(record_dir), "--episodes", str(recorded["episodes"]),
+    return ["--checkpoint", str(record_dir / POLICY), "--episodes", str(recorded["episodes"]),
             "--seed", str(recorded["seed"]), "--epsilon", repr(recorded["epsilon"]),
             "--ladder", ",".join(repr(e) for e in epsilons),
             "--arm-mode", recorded["arm_mode"],
@@ -231,26 +273,36 @@ def _evaluate_args(record_dir: Path, recorded: dict, out: Path) -> list[str]:
             "--actuation-delay", repr(recorded["actuation_delay_s"]), "--json", str(out)]
 
 
-def compare_results(recorded: list[dict], again: list[dict], tol: float = 1e-6) -> list[str]:
-    """The differences between two evaluations' rung lists: success counts must be equal,
-    errors equal within ``tol`` (another CPU's BLAS may round the last bits otherwise)."""
+ERROR_KEYS = ("mean_pos_err", "median_pos_err", "mean_orient_err", "median_orient_err")
+ERROR_TOLERANCE = 1e-4
+"""How far (m or rad) a re-run's final errors may drift and still be the same policy:
+far above the rounding another CPU's float kernels can add over a closed-loop episode, far
+below what any other policy changes."""
+
+
+def compare_results(recorded: list[dict], again: list[dict],
+                    tol: float = ERROR_TOLERANCE) -> tuple[list[str], float]:
+    """The differences between two evaluations' rung lists (success counts must be equal,
+    errors within ``tol``), and the largest error drift seen."""
     if [r["epsilon"] for r in recorded] != [r["epsilon"] for r in again]:
-        return ["the precisions differ"]
-    problems = []
+        return ["the precisions differ"], math.inf
+    problems, drift = [], 0.0
     for old, new in zip(recorded, again, strict=True):
         if old["successes"] != new["successes"]:
             problems.append(f"epsilon {old['epsilon']:g}: {new['successes']} successes, "
                             f"recorded {old['successes']}")
-        for key in ("mean_pos_err", "median_pos_err", "mean_orient_err",
-                    "median_orient_err"):
+        for key in ERROR_KEYS:
+            drift = max(drift, abs(old[key] - new[key]))
             if abs(old[key] - new[key]) > tol:
                 problems.append(f"epsilon {old['epsilon']:g}: {key} {new[key]:.6g}, "
                                 f"recorded {old[key]:.6g}")
-    return problems
+    return problems, drift
 
 
 def verify_record(record_dir: Path) -> list[Verdict]:
-    """Run the record's final evaluations again on its committed policy and compare."""
+    """Run the record's final evaluations again on its committed policy and compare: the
+    same epoch, the same success count at every precision, final errors within
+    ``ERROR_TOLERANCE``. ValueError if the record cannot be verified at all."""
     from pccl_agent import evaluate
 
     if not is_record(record_dir):
@@ -261,20 +313,30 @@ def verify_record(record_dir: Path) -> list[Verdict]:
     verdicts = []
     with tempfile.TemporaryDirectory() as tmp:
         for which, name in EVAL_FILES.items():
-            recorded = json.loads((record_dir / name).read_text())
-            out = Path(tmp) / name
-            with contextlib.redirect_stdout(io.StringIO()):
-                code = evaluate.main(_evaluate_args(record_dir, recorded, out))
+            try:
+                recorded = json.loads((record_dir / name).read_text())
+                args = _evaluate_args(record_dir, recorded, Path(tmp) / name)
+            except (ValueError, KeyError, TypeError) as exc:
+                raise ValueError(f"{record_dir / name} is not an evaluation file this "
+                                 f"version can repeat ({type(exc).__name__}: {exc})") from exc
+            with contextlib.redirect_stdout(io.StringIO()), \
+                    contextlib.redirect_stderr(io.StringIO()) as errors:
+                code = evaluate.main(args)
             if code != 0:
                 verdicts.append(Verdict(str(record_dir), which, False,
-                                        f"evaluate exited {code}"))
+                                        f"evaluate exited {code}: "
+                                        f"{errors.getvalue().strip()}"))
                 continue
-            problems = compare_results(recorded["results"],
-                                       json.loads(out.read_text())["results"])
+            again = json.loads((Path(tmp) / name).read_text())
+            problems, drift = compare_results(recorded["results"], again["results"])
+            if again["epoch"] != recorded["epoch"]:
+                problems.insert(0, f"the policy is of epoch {again['epoch']}, the "
+                                   f"evaluation of epoch {recorded['epoch']}")
             rates = ", ".join(f"{r['epsilon']:g}: {r['success_rate']:.2f}"
                               for r in recorded["results"])
-            verdicts.append(Verdict(str(record_dir), which, not problems,
-                                    "; ".join(problems) or f"same success ({rates})"))
+            verdicts.append(Verdict(
+                str(record_dir), which, not problems, "; ".join(problems)
+                or f"same success ({rates}); errors within {drift:.1e}"))
     return verdicts
 
 
@@ -304,17 +366,21 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _verify_main(records: list[Path]) -> int:
-    all_match = True
+    """0 if every record's evaluations came out the same, 1 if one differs, 2 if one could
+    not be verified at all (every record is tried either way)."""
+    differs = unverifiable = False
     for record_dir in records:
         try:
             verdicts = verify_record(record_dir)
         except (ValueError, OSError) as exc:
-            print(f"run_records: {exc}", file=sys.stderr)
-            return 2
+            print(f"run_records: cannot verify: {exc}", file=sys.stderr)
+            unverifiable = True
+            continue
         for v in verdicts:
-            all_match &= v.matches
-            print(f"{'ok  ' if v.matches else 'DIFF'} {v.record} {v.evaluation}: {v.detail}")
-    return 0 if all_match else 1
+            differs |= not v.matches
+            print(f"{'ok  ' if v.matches else 'DIFF'} {v.record} {v.evaluation}: {v.detail}",
+                  flush=True)
+    return 2 if unverifiable else 1 if differs else 0
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from pccl_agent.ddpg import DDPG, DDPGConfig
+from pccl_agent.ddpg import DDPG, DDPGConfig, require_full_state
 from pccl_agent.networks import Critic, mlp
 from pccl_agent.td3 import twin_critic_loss
 
@@ -165,6 +165,7 @@ class SAC(DDPG):
         return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        require_full_state(state)
         if "log_alpha" not in state:
             raise ValueError("checkpoint has no temperature: it is not a SAC checkpoint")
         self.critic2.load_state_dict(state["critic2"])

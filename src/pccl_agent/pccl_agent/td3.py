@@ -20,7 +20,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from pccl_agent.ddpg import DDPG, DDPGConfig
+from pccl_agent.ddpg import DDPG, DDPGConfig, require_full_state
 from pccl_agent.networks import Critic
 
 
@@ -96,6 +96,7 @@ class TD3(DDPG):
         return state
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        require_full_state(state)
         if "critic2" not in state:
             raise ValueError("checkpoint has no second critic: it is not a TD3 checkpoint")
         self.critic2.load_state_dict(state["critic2"])
