@@ -170,6 +170,7 @@ def export_policy(checkpoint: str | Path, out: str | Path,
         "kind": POLICY_KIND,
         "epoch": state.get("epoch"),
         "env_steps": state.get("env_steps"),
-        "agent": {k: state["agent"][k] for k in POLICY_STATE_KEYS},
+        # (checkpoints older than the agent's seed field have no "seed": kept as they are)
+        "agent": {k: state["agent"][k] for k in POLICY_STATE_KEYS if k in state["agent"]},
     })
     return target
