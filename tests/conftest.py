@@ -24,6 +24,15 @@ settings.register_profile("ci", derandomize=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
+# A shell without job control starts background commands (`make test &` in a script, `nohup
+# ... &`) with SIGINT ignored, and an ignored disposition survives exec into every process a
+# test starts. Tests that interrupt a checkpoint write, or stop a node with SIGINT as a
+# supervisor or Ctrl-C would, then measure nothing (measured: "DID NOT RAISE
+# KeyboardInterrupt" under `(nohup bash -c 'make test' &)`). Python's own handler is what a
+# terminal gives; its children get the default disposition back on exec.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 # Offscreen rendering (the Fig. 1 render) without a display: MuJoCo picks its GL backend
 # when it is first imported, so this has to happen before any test module imports it.
 os.environ.setdefault("MUJOCO_GL", "egl")

@@ -155,6 +155,15 @@ def test_sigterm_stops_training_and_the_nodes_it_started(ros_domain: int,
     assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] >= 1  # resumable
 
 
+def test_started_processes_can_be_interrupted_however_the_suite_was_launched() -> None:
+    """The SIGINT tests measure nothing when SIGINT is ignored (conftest restores it)."""
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    child = subprocess.run(
+        [sys.executable, "-c", "import signal; print(signal.getsignal(signal.SIGINT))"],
+        capture_output=True, text=True, timeout=30, check=True)
+    assert "default_int_handler" in child.stdout
+
+
 def test_an_interrupt_during_a_checkpoint_write_waits_for_the_write(tmp_path: Path) -> None:
     from pccl_agent.checkpoint import interrupts_deferred, save_checkpoint
 
