@@ -28,7 +28,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 # ... &`) with SIGINT ignored, and an ignored disposition survives exec into every process a
 # test starts. Tests that interrupt a checkpoint write, or stop a node with SIGINT as a
 # supervisor or Ctrl-C would, then measure nothing (measured: "DID NOT RAISE
-# KeyboardInterrupt" under `(nohup bash -c 'make test' &)`). Python's own handler is what a
+# KeyboardInterrupt" under `(nohup bash -c './.ci/run' &)`). Python's own handler is what a
 # terminal gives; its children get the default disposition back on exec.
 if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
