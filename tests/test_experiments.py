@@ -75,6 +75,11 @@ def test_run_spec_arguments_resolve_to_the_intended_config(
     assert (config.train.seed, config.train.epochs, config.train.eval_every) == (4, 300, 10)
     assert config.ddpg.batch_size == 64
     assert config.train.run_dir == str(tmp_path / "run")
+    # an interrupted grid run resumes exactly: its replay is saved with each checkpoint
+    assert config.train.persist_replay and config.train.checkpoint_every == 100
+    own = RunSpec("x", reward, curriculum, 4, 300, 10, ("train.checkpoint_every=7",))
+    assert resolve_config(build_parser().parse_args(own.train_args(tmp_path / "run"))
+                          ).train.checkpoint_every == 7  # a spec's own sets win
 
 
 def test_unknown_ablation_and_bad_counts_are_refused(capsys: pytest.CaptureFixture,
@@ -141,6 +146,9 @@ def test_tiny_grid_trains_evaluates_and_is_not_redone(tiny_grid) -> None:
             "actuation_delay_s"]
         assert {r["epsilon"] for r in standin["results"]} == {0.01, 0.02, 0.05, 0.1}
         assert all(r["episodes"] == 4 for r in standin["results"])
+        config = yaml.safe_load((run / "config.yaml").read_text())
+        assert config["train"]["persist_replay"] is True  # saved while it trained ...
+        assert not (run / "replay.pt").exists()  # ... and deleted once it completed
     stamps = {p: p.stat().st_mtime_ns for p in (root / grid.name).rglob("summary.json")}
     assert run_grid(grid, root, jobs=2, eval_episodes=4) == []  # nothing left to do
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps

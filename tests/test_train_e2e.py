@@ -168,6 +168,47 @@ def test_resume_continues_without_duplicated_or_missing_epochs(tmp_path: Path) -
     assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] == 5
 
 
+@pytest.mark.slow
+def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
+        tmp_path: Path) -> None:
+    """What the experiment grid relies on (experiments.RESUME_SETS): stopping a run and
+    resuming it changes nothing when the replay buffer was saved with the checkpoint, down
+    to the last weight; without it the resumed run learns from an empty buffer and differs."""
+    common = ["--eval-every", "1", "--eval-goals", "2", "--buffer-size", "20000",
+              "--no-progress", "--transport", "inproc", "--seed", "5",
+              "--set", "train.checkpoint_every=1", "--set", "train.tensorboard=false"]
+
+    def stopped_and_resumed(name: str, persist: bool) -> Path:
+        run_dir = tmp_path / name
+        first = run_train(*common, "--epochs", "1", "--run-dir", str(run_dir),
+                          "--set", f"train.persist_replay={str(persist).lower()}")
+        assert first.returncode == 0, first.stderr[-2000:]
+        assert (run_dir / "replay.pt").exists() == persist
+        again = run_train("--resume", str(run_dir), "--epochs", "2", "--no-progress")
+        assert again.returncode == 0, again.stderr[-2000:]
+        return run_dir
+
+    unbroken = tmp_path / "unbroken"
+    proc = run_train(*common, "--epochs", "2", "--run-dir", str(unbroken))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+    def final_state(run_dir: Path) -> tuple[dict, list[dict[str, str]]]:
+        agent = load_checkpoint(run_dir / "checkpoint.pt")["agent"]
+        rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in read_metrics(run_dir)]
+        return agent, rows
+
+    def same_weights(a: dict, b: dict) -> bool:
+        return all(torch.equal(a[net][k], b[net][k]) for net in ("actor", "critic")
+                   for k in a[net])
+
+    reference_agent, reference_rows = final_state(unbroken)
+    persisted_agent, persisted_rows = final_state(stopped_and_resumed("persisted", True))
+    assert persisted_rows == reference_rows
+    assert same_weights(persisted_agent, reference_agent)
+    lost_agent, _ = final_state(stopped_and_resumed("lost", False))
+    assert not same_weights(lost_agent, reference_agent)
+
+
 def test_goal_distance_step_scaling_trains_and_its_replay_holds_the_scaled_steps(
         tmp_path: Path) -> None:
     """Each stored transition's joint change is step_scale(tool, goal) * action: the

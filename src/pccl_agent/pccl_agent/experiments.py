@@ -6,7 +6,8 @@ ladder 0.01/0.02/0.05/0.10 (and its own e_m), once on the kinematic arm and once
 dynamic arm with sensor noise and actuation latency (our stand-in for the paper's real
 robot; see ``REAL_ROBOT_STANDIN``). Finished runs are never redone: a run folder with its
 summary and both evaluations is skipped, one with only a checkpoint is resumed, so the same
-command continues an interrupted grid. ``--quick`` is a ~10 minute first look.
+command continues an interrupted grid, to the same result (``RESUME_SETS``). ``--quick`` is
+a ~10 minute first look.
 
 Each finished run is also written as a small record under ``docs/results/runs/`` (committed;
 see ``run_records``), and a run missing from ``--root`` whose record is there is restored
@@ -59,6 +60,15 @@ REAL_ROBOT_STANDIN = {"arm_mode": "dynamic", "position_noise_std": 0.002,
 readings with Gaussian noise of 0.002 rad (about 2 mm at the tool) and a 50 ms dead time
 before each command starts moving. A stand-in, not a real UR5e."""
 EVAL_EPISODES = 100
+RESUME_SETS = ("train.persist_replay=true", "train.checkpoint_every=100")
+"""Every grid run saves its replay buffer with each checkpoint, so a run stopped part-way
+(the session ending, a SIGTERM) resumes to the very result an unbroken run gives
+(tests/test_train_e2e.py) instead of continuing with an empty buffer. Every 100 epochs, not
+10: a paper-grid buffer fills to ~3 M transitions, and at the replay benchmark's ~220 bytes
+and ~0.85 s per million (docs/benchmarks.md, "Replay persistence") its ~30 saves cost about
+40 s of a ~35 min run, where every 10 epochs would cost ~30 %; an interrupt loses at most 100
+epochs (~1 min). Neither setting changes what an unbroken run learns. The replay is deleted
+once the run completes."""
 
 
 @dataclass(frozen=True)
@@ -85,7 +95,7 @@ class RunSpec:
                 "--curriculum", self.curriculum, "--seed", str(self.seed),
                 "--epochs", str(self.epochs), "--eval-every", str(self.eval_every),
                 "--decay-epochs", str(decay), "--run-dir", str(run_dir), "--no-progress"]
-        for item in self.sets:
+        for item in (*RESUME_SETS, *self.sets):  # a spec's own sets come last and win
             args += ["--set", item]
         return args
 
@@ -465,6 +475,15 @@ def record_run(run_dir: Path, record_dir: Path) -> str:
     return f"recorded in {record_dir}" + (f" ({no_policy})" if no_policy else "")
 
 
+def drop_resume_replay(run_dir: Path) -> None:
+    """Delete the replay buffer of a run whose training has finished: it was kept only so
+    that an interrupted run could resume exactly (``RESUME_SETS``), and it is the largest
+    file of the run (up to ~660 MB). A later ``--resume --epochs N`` still loads the
+    checkpoint; it continues with an empty buffer, as the trainer does without one."""
+    if (run_dir / "summary.json").exists():
+        (run_dir / "replay.pt").unlink(missing_ok=True)
+
+
 def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES,
              reuse: bool = True, records: Path | None = None) -> list[str]:
     """Run every unfinished spec, ``jobs`` at a time; return the failures' descriptions.
@@ -510,7 +529,9 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
                     recorded = ""
                     if job.failed:
                         failures.append(f"{job.spec.name}: {job.failed}")
-                    elif records is not None and is_complete(job.run_dir):
+                    else:
+                        drop_resume_replay(job.run_dir)
+                    if not job.failed and records is not None and is_complete(job.run_dir):
                         recorded = ", " + record_run(job.run_dir,
                                                      records / grid.name / job.spec.name)
                     now = time.monotonic()
