@@ -158,22 +158,13 @@ def test_silent_curriculum_is_named(ros_domain: int, tmp_path: Path, node_proces
     assert "pccl/curriculum" in proc.stderr
 
 
-def test_resume_continues_without_duplicated_or_missing_epochs(tmp_path: Path) -> None:
-    run_dir = tmp_path / "resume"
-    first = run_train(*TINY, "--transport", "inproc", "--run-dir", str(run_dir))
-    assert first.returncode == 0, first.stderr[-2000:]
-    again = run_train("--resume", str(run_dir), "--epochs", "5", "--no-progress")
-    assert again.returncode == 0, again.stderr[-2000:]
-    assert [int(r["epoch"]) for r in read_metrics(run_dir)] == [0, 1, 2, 3, 4]
-    assert load_checkpoint(run_dir / "checkpoint.pt")["epoch"] == 5
-
-
 @pytest.mark.slow
 def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
         tmp_path: Path) -> None:
     """What the experiment grid relies on (experiments.RESUME_SETS): stopping a run and
-    resuming it changes nothing when the replay buffer was saved with the checkpoint, down
-    to the last weight; without it the resumed run learns from an empty buffer and differs."""
+    resuming it (``--resume --epochs`` more) changes nothing when the replay buffer was saved
+    with the checkpoint, down to the last weight, with no epoch repeated or missing; without
+    it the resumed run learns from an empty buffer and differs."""
     common = ["--eval-every", "1", "--eval-goals", "2", "--buffer-size", "20000",
               "--no-progress", "--transport", "inproc", "--seed", "5",
               "--set", "train.checkpoint_every=1", "--set", "train.tensorboard=false"]
@@ -202,7 +193,10 @@ def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
                    for k in a[net])
 
     reference_agent, reference_rows = final_state(unbroken)
-    persisted_agent, persisted_rows = final_state(stopped_and_resumed("persisted", True))
+    assert [int(r["epoch"]) for r in reference_rows] == [0, 1]
+    persisted = stopped_and_resumed("persisted", True)
+    assert load_checkpoint(persisted / "checkpoint.pt")["epoch"] == 2
+    persisted_agent, persisted_rows = final_state(persisted)
     assert persisted_rows == reference_rows
     assert same_weights(persisted_agent, reference_agent)
     lost_agent, _ = final_state(stopped_and_resumed("lost", False))
