@@ -261,7 +261,7 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
         [arg for item in preset_set_items("precise") for arg in ("--set", item)]))
     assert via_set.to_dict() == precise.to_dict()
     from pccl_agent.config import PRESET_EPOCHS
-    from pccl_agent.experiments import ABLATIONS, RECIPE_ROWS, RunSpec
+    from pccl_agent.experiments import ABLATIONS, RECIPE_ROWS, RESUME_SETS, RunSpec
 
     for preset, rows in RECIPE_ROWS.items():
         for reward, row in rows.items():
@@ -276,7 +276,8 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
             from_preset = train.resolve_config(train.build_parser().parse_args(
                 ["--preset", preset, "--reward", reward, "--transport", "inproc", "--seed",
                  "0", "--eval-every", "50", "--run-dir", str(tmp_path / "run"),
-                 "--no-progress"])).to_dict()  # no epochs, no decay
+                 "--no-progress",  # no epochs, no decay; the runner's checkpointing
+                 *[arg for item in RESUME_SETS for arg in ("--set", item)]])).to_dict()
             assert from_preset["train"]["epochs"] == PRESET_EPOCHS
             if reward == "sparse":
                 # decay scaled the same way (1250 of 1500 epochs); only the dense penalty's
