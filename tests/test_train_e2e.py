@@ -202,6 +202,23 @@ def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
     lost_agent, _ = final_state(stopped_and_resumed("lost", False))
     assert not same_weights(lost_agent, reference_agent)
 
+    # A replay older than its checkpoint (a kill between the two writes) is refused, and the
+    # refused resume changes nothing.
+    stale = tmp_path / "stale"
+    proc = run_train(*common, "--epochs", "1", "--run-dir", str(stale),
+                     "--set", "train.persist_replay=true")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    older_replay = (stale / "replay.pt").read_bytes()
+    proc = run_train("--resume", str(stale), "--epochs", "2", "--no-progress")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (stale / "replay.pt").write_bytes(older_replay)
+    before = {p.name: p.read_bytes() for p in stale.iterdir() if p.is_file()}
+    refused = run_train("--resume", str(stale), "--epochs", "3", "--no-progress")
+    assert refused.returncode == 2
+    assert "replay.pt was not saved with" in refused.stderr
+    for name in ("checkpoint.pt", "replay.pt", "metrics.csv"):
+        assert (stale / name).read_bytes() == before[name], name
+
 
 def test_goal_distance_step_scaling_trains_and_its_replay_holds_the_scaled_steps(
         tmp_path: Path) -> None:

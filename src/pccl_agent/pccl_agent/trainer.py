@@ -313,7 +313,16 @@ class Trainer:
                                                           self.epoch)
         replay = self.run_dir / "replay.pt"
         if self.config.train.persist_replay and replay.exists():
-            self.buffer.load_state_dict(load_checkpoint(replay))
+            replay_state = load_checkpoint(replay)
+            # The two files are written one after the other; a kill between the writes
+            # leaves an older replay. The buffer's sampling RNG advances every update, so
+            # it tells whether this replay was saved with this checkpoint.
+            if replay_state.get("rng") != state["rng"]["replay"]:
+                raise CheckpointError(
+                    f"{replay} was not saved with {self.run_dir / 'checkpoint.pt'} (was the "
+                    "run killed between the two writes?): delete it to resume with an empty "
+                    "replay buffer")
+            self.buffer.load_state_dict(replay_state)
         truncate_metrics(self.run_dir / "metrics.csv", self.epoch)
 
 
