@@ -315,8 +315,9 @@ class Trainer:
         if self.config.train.persist_replay and replay.exists():
             replay_state = load_checkpoint(replay)
             # The two files are written one after the other; a kill between the writes
-            # leaves an older replay. The buffer's sampling RNG advances every update, so
-            # it tells whether this replay was saved with this checkpoint.
+            # leaves an older replay. The buffer's sampling RNG advances with every batch
+            # it draws (each epoch's updates), so it tells whether this replay was saved
+            # with this checkpoint.
             if replay_state.get("rng") != state["rng"]["replay"]:
                 raise CheckpointError(
                     f"{replay} was not saved with {self.run_dir / 'checkpoint.pt'} (was the "
