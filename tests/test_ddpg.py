@@ -79,6 +79,48 @@ def test_config_validate_names_field(field: str, value: object) -> None:
         DDPG(OBS, ACT, cfg)
 
 
+@pytest.mark.parametrize("algorithm", ["ddpg", "td3"])
+def test_clip_target_q_bounds_the_bootstrapped_value_and_only_that(algorithm: str) -> None:
+    """With clip_target_q, Q'(s', a') enters the TD target at most target_q_max (the task's
+    largest return), so an overestimating target critic cannot feed its excess back; below
+    the bound, and with the clip off, the target is unchanged."""
+    from pccl_agent.ddpg import make_agent
+
+    rng = np.random.default_rng(3)
+    b = {k: torch.from_numpy(v) for k, v in make_batch(rng, 64).items()}
+    reward, done = b["reward"].reshape(-1, 1), b["done"].reshape(-1, 1)
+
+    def loss_with(clip: bool, q_offset: float) -> tuple[float, DDPG]:
+        cfg = DDPGConfig(algorithm=algorithm, clip_target_q=clip, target_noise=0.0)
+        agent = make_agent(OBS, ACT, cfg, seed=5)
+        with torch.no_grad():  # shift every target critic's output by q_offset
+            for net in (agent.critic_target, getattr(agent, "critic2_target", None)):
+                if net is not None:
+                    net.net[-1].bias += q_offset
+        loss, _ = agent._critic_loss(b["obs"], b["action"], reward, b["next_obs"], done)
+        return loss.item(), agent
+
+    loss_clipped, agent = loss_with(True, 100.0)  # every Q'(s', a') is far above 1
+    y = reward + agent.config.gamma * (1.0 - done) * 1.0
+    critics = [agent.critic, getattr(agent, "critic2", None)]  # TD3: both regress on y
+    expected = sum(torch.nn.functional.mse_loss(c(b["obs"], b["action"]), y).item()
+                   for c in critics if c is not None)
+    assert loss_clipped == pytest.approx(expected, rel=1e-6)
+    assert loss_with(False, 100.0)[0] > 100 * loss_clipped  # off: the excess goes through
+    # Targets below the bound are untouched: with Q' shifted well under 1 the clip is a no-op.
+    assert loss_with(True, -50.0)[0] == loss_with(False, -50.0)[0]
+
+
+def test_clip_target_q_is_refused_for_sac_and_must_be_a_bool() -> None:
+    with pytest.raises(ValueError, match=r"DDPGConfig\.clip_target_q is for ddpg and td3"):
+        DDPGConfig(algorithm="sac", clip_target_q=True).validate()
+    with pytest.raises(ValueError, match=r"DDPGConfig\.clip_target_q must be a bool"):
+        DDPGConfig(clip_target_q=1).validate()
+    with pytest.raises(ValueError, match=r"DDPGConfig\.target_q_max "):
+        DDPGConfig(clip_target_q=True, target_q_max=float("nan")).validate()
+    assert DDPGConfig().clip_target_q is False  # the paper has no clip
+
+
 # ------------------------------------------------------------------------- networks
 
 

@@ -93,6 +93,16 @@ class DDPGConfig:
     """TD3: critic updates per actor (and target) update."""
     sac_init_alpha: float = 0.1
     """SAC: initial temperature (learned from there towards entropy -act_dim)."""
+    clip_target_q: bool = False
+    """Clip the target critic's value Q'(s', a') in the TD target to at most target_q_max
+    (DDPG and TD3; off in the paper). In the reach task success pays 1 and ends the
+    episode and every other reward is <= 0, so no return exceeds 1: a target above it is
+    pure overestimation, which the bootstrap then feeds back. Measured: the one precise
+    sparse grid run whose batch-mean Q passed 1 (seed 4, PCCL) collapsed from 0.89 to 0.09
+    evaluation success within 50 epochs (docs/benchmarks.md)."""
+    target_q_max: float = 1.0
+    """Upper bound of Q'(s', a') with clip_target_q: the task's largest return (its success
+    reward)."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -120,6 +130,11 @@ class DDPGConfig:
             ("target_noise_clip", self.target_noise_clip >= 0.0, "must be >= 0"),
             ("policy_delay", self.policy_delay >= 1, "must be >= 1"),
             ("sac_init_alpha", self.sac_init_alpha > 0.0, "must be > 0"),
+            ("clip_target_q", isinstance(self.clip_target_q, bool), "must be a bool"),
+            ("target_q_max", True, "must be a finite number"),
+            ("clip_target_q", not (self.clip_target_q and self.algorithm == "sac"),
+             "is for ddpg and td3 (SAC's soft target adds an entropy bonus that has no such "
+             "bound)"),
         ]
         for name, ok, why in checks:
             value = getattr(self, name)
@@ -277,10 +292,16 @@ class DDPG:
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """MSE to the TD target y = r + gamma (1 - done) Q'(s', pi'(s')); also mean Q."""
         with torch.no_grad():
-            next_q = self.critic_target(next_obs, self.actor_target(next_obs))  # (B, 1)
+            next_q = self.bounded(self.critic_target(next_obs, self.actor_target(next_obs)))
             y = reward + self.config.gamma * (1.0 - done) * next_q  # (B, 1)
         q = self.critic(obs, action)  # (B, 1)
         return nn.functional.mse_loss(q, y), q.detach().mean()
+
+    def bounded(self, next_q: torch.Tensor) -> torch.Tensor:
+        """``next_q`` clipped to at most ``target_q_max`` with ``clip_target_q``, else as is."""
+        if self.config.clip_target_q:
+            return next_q.clamp(max=self.config.target_q_max)
+        return next_q
 
     def _actor_loss(self, obs: torch.Tensor) -> torch.Tensor:
         """-mean Q(s, pi(s)) with the current critic."""

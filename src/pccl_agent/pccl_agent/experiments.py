@@ -243,6 +243,11 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "sparse-precise-gain-0.25+planar-wrist+random-start-0.5": (
         "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
                            "train.random_start_fraction=0.5")),
+    # The precise sparse grid's seed-4 PCCL run collapsed (0.89 -> 0.09) as its mean Q
+    # passed 1, a return no policy can get: the bootstrapped value bounded by it.
+    "sparse-precise-gain-0.25+planar-wrist+clip-q": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
+                           "ddpg.clip_target_q=true")),
     "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),

@@ -63,8 +63,8 @@ class TD3(DDPG):
             noise = torch.randn(next_action.shape, generator=self._noise) * cfg.target_noise
             noise = noise.clamp(-cfg.target_noise_clip, cfg.target_noise_clip)
             next_action = (next_action + noise).clamp(-1.0, 1.0)
-            next_q = torch.minimum(self.critic_target(next_obs, next_action),
-                                   self.critic2_target(next_obs, next_action))
+            next_q = self.bounded(torch.minimum(self.critic_target(next_obs, next_action),
+                                                self.critic2_target(next_obs, next_action)))
             y = reward + cfg.gamma * (1.0 - done) * next_q
         return twin_critic_loss(self.critic, self.critic2, obs, action, y)
 
