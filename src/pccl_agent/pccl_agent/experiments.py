@@ -248,6 +248,9 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "sparse-precise-gain-0.25+planar-wrist+clip-q": (
         "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
                            "ddpg.clip_target_q=true")),
+    "sparse-precise-gain-0.25+planar-wrist+clip-q+no-curriculum": (
+        "sparse", "none", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
+                           "ddpg.clip_target_q=true")),
     "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
