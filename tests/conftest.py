@@ -116,7 +116,7 @@ def node_processes() -> Iterator[NodeProcesses]:
 def small_trainer():
     """``small_trainer(run_dir, **train_fields)``: a Trainer on the in-process kinematic arm
     with a tiny budget (2 epochs, 2 updates each, 2 evaluation goals), ``train_fields`` set
-    on its TrainConfig."""
+    on its TrainConfig (over those defaults)."""
     from pccl_agent.config import ExperimentConfig, TrainConfig
     from pccl_agent.session import sim_config_for
     from pccl_agent.trainer import ScheduleEpsilon, Trainer
@@ -124,9 +124,10 @@ def small_trainer():
 
     def build(run_dir: Path, **train_fields) -> Trainer:
         cfg = ExperimentConfig()
-        cfg.train = TrainConfig(epochs=2, eval_every=2, eval_goals=2, buffer_size=5000,
-                                transport="inproc", run_dir=str(run_dir), progress=False,
-                                tensorboard=False, **train_fields)
+        fields = {"epochs": 2, "eval_every": 2, "eval_goals": 2, "buffer_size": 5000,
+                  "transport": "inproc", "run_dir": str(run_dir), "progress": False,
+                  "tensorboard": False, **train_fields}
+        cfg.train = TrainConfig(**fields)
         cfg.ddpg.updates_per_epoch = 2
         cfg.validate()
         return Trainer(cfg, InProcessArm(sim_config_for(cfg)),

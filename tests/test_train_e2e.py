@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -13,6 +14,7 @@ import torch
 
 from pccl_agent import train
 from pccl_agent.checkpoint import load_checkpoint
+from pccl_agent.machine import source_commit
 from pccl_curriculum.schedules import ScheduleConfig, epsilon_at
 
 TINY = ["--epochs", "3", "--eval-every", "3", "--eval-goals", "3", "--buffer-size", "20000",
@@ -199,8 +201,19 @@ def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
     persisted_agent, persisted_rows = final_state(persisted)
     assert persisted_rows == reference_rows
     assert same_weights(persisted_agent, reference_agent)
-    lost_agent, _ = final_state(stopped_and_resumed("lost", False))
+    lost = stopped_and_resumed("lost", False)
+    lost_agent, _ = final_state(lost)
     assert not same_weights(lost_agent, reference_agent)
+
+    # Each training summary says how its run got there (the report's "resumed" column).
+    def resumes(run_dir: Path) -> list[dict]:
+        return json.loads((run_dir / "summary.json").read_text())["resumes"]
+
+    assert resumes(unbroken) == []
+    this_code = source_commit()
+    assert resumes(persisted) == [{"epoch": 1, "env_steps": int(persisted_rows[0]["env_steps"]),
+                                   "replay_restored": True, **this_code}]
+    assert [r["replay_restored"] for r in resumes(lost)] == [False]
 
     # A replay older than its checkpoint (a kill between the two writes) is refused, and the
     # refused resume changes nothing.

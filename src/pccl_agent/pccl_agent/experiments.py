@@ -39,7 +39,7 @@ from pathlib import Path
 import yaml
 
 from pccl_agent.config import PAPER_EPOCHS, PRESET_EPOCHS, scaled_decay_epochs
-from pccl_agent.machine import machine_facts
+from pccl_agent.machine import machine_facts, source_commit
 from pccl_agent.run_records import (
     DEFAULT_RECORDS,
     eval_paths,
@@ -307,20 +307,6 @@ def ablation_grid(seeds: int, epochs: int, eval_every: int,
 
 
 # -- running -------------------------------------------------------------------------------
-def source_commit() -> dict[str, str | bool]:
-    """The git commit of the code these runs execute (and whether it had local changes)."""
-    here = Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], check=True,
-                                capture_output=True, text=True).stdout.strip()
-        dirty = bool(subprocess.run(["git", "-C", str(here), "status", "--porcelain",
-                                     "--untracked-files=no"], check=True, capture_output=True,
-                                    text=True).stdout.strip())
-    except (OSError, subprocess.CalledProcessError):
-        return {"commit": "unknown", "dirty": True}
-    return {"commit": commit, "dirty": dirty}
-
-
 def _same_training(spec: RunSpec, run_dir: Path, eval_episodes: int) -> bool:
     """Whether the complete run in ``run_dir`` was made by exactly ``spec``'s commands: the
     same train arguments (bar the folder) and evaluations of as many goals."""

@@ -1,13 +1,15 @@
-"""The facts about a machine that a measured wall time depends on.
+"""The facts about a machine and a source tree that a measured result depends on.
 
 Recorded in each experiment run's provenance (runs of one grid can come from different
-machines once records carry them across clones) and printed at the top of the report.
+machines once records carry them across clones), and the commit again at every resume of a
+run (``Trainer.restore``), and printed in the report.
 """
 
 from __future__ import annotations
 
 import os
 import platform
+import subprocess
 from pathlib import Path
 
 
@@ -32,3 +34,18 @@ def machine_facts() -> dict[str, str]:
             continue
     return {"cpu": cpu_model(), "cores": str(os.cpu_count()),
             "python": platform.python_version(), **versions}
+
+
+def source_commit() -> dict[str, str | bool]:
+    """The git commit of the code this process executes (and whether it had local changes);
+    "unknown" outside a git checkout (an installed package)."""
+    here = Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], check=True,
+                                capture_output=True, text=True).stdout.strip()
+        dirty = bool(subprocess.run(["git", "-C", str(here), "status", "--porcelain",
+                                     "--untracked-files=no"], check=True, capture_output=True,
+                                    text=True).stdout.strip())
+    except (OSError, subprocess.CalledProcessError):
+        return {"commit": "unknown", "dirty": True}
+    return {"commit": commit, "dirty": dirty}

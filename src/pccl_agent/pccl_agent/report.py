@@ -166,6 +166,26 @@ def run_machine(run: Run) -> str:
     return run.provenance.get("machine", {}).get("cpu", "not recorded")
 
 
+def run_resumes(run: Run) -> list[dict[str, Any]] | None:
+    """Where a run was stopped and continued (``Trainer.restore``), or None where its
+    training summary predates the resume history (runs trained before 2026-12-18)."""
+    resumes = (run.summary or {}).get("resumes")
+    return None if resumes is None else list(resumes)
+
+
+def describe_resumes(resumes: list[dict[str, Any]] | None) -> str:
+    """One table cell: "unbroken", or each resume's epoch, replay and commit."""
+    if resumes is None:
+        return "*not recorded*"
+    if not resumes:
+        return "unbroken"
+    return "; ".join(
+        f"at epoch {r['epoch']}, "
+        + ("replay restored" if r.get("replay_restored") else "**empty replay**")
+        + (f", {r['commit'][:10]}" if r.get("commit") else "")
+        for r in resumes)
+
+
 def cell_summary(runs: list[Run]) -> dict[str, Any]:
     """The summary.json entry of one group (all its complete runs)."""
     done = [r for r in runs if r.complete]
@@ -186,7 +206,8 @@ def cell_summary(runs: list[Run]) -> dict[str, Any]:
         "config": done[0].config if done else None,
         "runs": [{"folder": r.path.name, "seed": r.seed, "epochs": r.epochs_run,
                   "commit": r.provenance["commit"], "machine": run_machine(r),
-                  "reused_from": r.provenance.get("reused_from")} for r in done],
+                  "reused_from": r.provenance.get("reused_from"),
+                  "resumes": run_resumes(r)} for r in done],
         "machines": sorted({run_machine(r) for r in done}),
     }
     out["reach"] = {}
@@ -393,18 +414,23 @@ def reach_table(cells: dict[str, dict]) -> list[str]:
 
 
 def runs_table(cells: dict[str, dict]) -> list[str]:
-    """Every run behind a table: folder, seed, epochs and the commit that trained it (the
-    resolved config of each is its config.yaml, and the first of each group is in
-    summary.json)."""
+    """Every run behind a table: folder, seed, epochs, the commit that started it, and its
+    resumes (the resolved config of each is its config.yaml, and the first of each group is
+    in summary.json)."""
     lines = ["<details><summary>Runs behind these numbers</summary>", "",
-             "| group | run folder | seed | epochs | commit | trained on |",
-             "|---|---|---|---|---|---|"]
+             "| group | run folder | seed | epochs | commit | trained on | resumed |",
+             "|---|---|---|---|---|---|---|"]
     for name, c in cells.items():
         for r in c["runs"]:
             copied = f" (copy of {r['reused_from']})" if r.get("reused_from") else ""
             lines.append(f"| {name} | {r['folder']}{copied} | {r['seed']} | {r['epochs']} | "
-                         f"{r['commit'][:10]} | {r['machine']} |")
-    return [*lines, "", "</details>", ""]
+                         f"{r['commit'][:10]} | {r['machine']} | "
+                         f"{describe_resumes(r.get('resumes'))} |")
+    return [*lines, "", "A run resumed with its replay restored ends exactly as the unbroken "
+            "run would have; one resumed with an **empty replay** went on learning from an "
+            "empty buffer, so it is not the run its seed gives from scratch. "
+            "*not recorded*: trained before runs kept a resume history.", "",
+            "</details>", ""]
 
 
 def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:

@@ -8,6 +8,7 @@ from types import TracebackType
 from typing import Any
 
 from pccl_agent.config import ExperimentConfig
+from pccl_agent.machine import source_commit
 from pccl_agent.trainer import ScheduleEpsilon, Trainer, seeds_for
 
 logger = logging.getLogger(__name__)
@@ -73,7 +74,7 @@ class TrainingSession:
         self.trainer = Trainer(cfg, arm, epsilon_source, self.run_dir,
                                rollout_cpus=self._rollout_cpus)
         if self.resume:
-            self.trainer.restore()
+            self.trainer.restore(origin=source_commit())
             logger.info("resumed %s at epoch %d", self.run_dir, self.trainer.epoch)
         else:
             self.trainer.save()  # resumable even if the graph never answers

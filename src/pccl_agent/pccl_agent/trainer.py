@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -118,6 +118,10 @@ class Trainer:
         self.last_eval: float | None = None
         self.train_successes: list[float] = []  # per epoch, for an adaptive curriculum
         self.arm_interruptions = 0  # episodes dropped because the arm went silent
+        # One entry per resume (kept in the checkpoint): where the run continued, whether
+        # its replay came back (else it went on from an empty buffer, not as an unbroken
+        # run would have), and the code that continued it (``restore``'s ``origin``).
+        self.resumes: list[dict[str, Any]] = []
 
     # -- rollouts ----------------------------------------------------------------------
     def run_episode(self, goal: Goal, epsilon: float, explore: bool,
@@ -230,7 +234,7 @@ class Trainer:
                 "q_mean": stats["q_mean"], "eval_pos_err": eval_pos,
                 "eval_orient_err": eval_orient}
 
-    def run(self, logger_cb: Callable[[dict], None] | None = None) -> dict[str, float | None]:
+    def run(self, logger_cb: Callable[[dict], None] | None = None) -> dict[str, Any]:
         """Train from ``self.epoch`` to the configured number of epochs."""
         cfg = self.config.train
         # wall_s counts everything since the run began (rollouts, updates, evaluations,
@@ -252,7 +256,7 @@ class Trainer:
                 if logger_cb is not None:
                     logger_cb(row)
         return {"final_eval_success": self.last_eval, "env_steps": self.env_steps,
-                "wall_s": self.wall_s}
+                "wall_s": self.wall_s, "resumes": list(self.resumes)}
 
     # -- persistence -------------------------------------------------------------------
     def save(self) -> None:
@@ -268,6 +272,7 @@ class Trainer:
             "wall_s": self.wall_s,
             "last_eval": self.last_eval,
             "train_successes": list(self.train_successes),
+            "resumes": list(self.resumes),
             "agent": self.agent.state_dict(),
             "rng": {"goals": self.goal_sampler.rng.bit_generator.state,
                     "explore": self.explore_rng.bit_generator.state,
@@ -284,8 +289,10 @@ class Trainer:
         if self.config.train.persist_replay:
             save_checkpoint(self.run_dir / "replay.pt", self.buffer.state_dict())
 
-    def restore(self) -> None:
-        """Continue from the run folder's checkpoint (and replay, if it was persisted)."""
+    def restore(self, origin: dict[str, Any] | None = None) -> None:
+        """Continue from the run folder's checkpoint (and replay, if it was persisted), and
+        add this resume, with ``origin`` (e.g. the commit of the code continuing the run),
+        to the run's resume history. The run folder is untouched if its files are refused."""
         state = load_checkpoint(self.run_dir / "checkpoint.pt")
         self.agent.load_state_dict(state["agent"])
         self.goal_sampler.rng.bit_generator.state = state["rng"]["goals"]
@@ -308,10 +315,12 @@ class Trainer:
         self.wall_s = float(state["wall_s"])
         self.last_eval = state["last_eval"]
         self.train_successes = [float(v) for v in state.get("train_successes", [])]
+        resumes = [dict(r) for r in state.get("resumes", [])]
         if len(self.train_successes) != self.epoch:
             self.train_successes = successes_from_metrics(self.run_dir / "metrics.csv",
                                                           self.epoch)
         replay = self.run_dir / "replay.pt"
+        replay_restored = False
         if self.config.train.persist_replay and replay.exists():
             replay_state = load_checkpoint(replay)
             # The two files are written one after the other; a kill between the writes
@@ -324,6 +333,9 @@ class Trainer:
                     "run killed between the two writes?): delete it to resume with an empty "
                     "replay buffer")
             self.buffer.load_state_dict(replay_state)
+            replay_restored = True
+        self.resumes = [*resumes, {"epoch": self.epoch, "env_steps": self.env_steps,
+                                   "replay_restored": replay_restored, **(origin or {})}]
         truncate_metrics(self.run_dir / "metrics.csv", self.epoch)
 
 
