@@ -62,6 +62,10 @@ def test_the_report_marks_empty_replay_resumes_and_unrecorded_histories() -> Non
         {"epoch": 135, "replay_restored": True, "commit": "78a0607" + "0" * 33},
         {"epoch": 900, "replay_restored": False}])
     assert text == "at epoch 135, replay restored, 78a0607000; at epoch 900, **empty replay**"
+    reconstructed = [{"epoch": None, "replay_restored": False,
+                      "reconstructed_from": "stopped at epoch ~420, docs/benchmarks.md"}]
+    assert describe_resumes(reconstructed) == (
+        "**empty replay** (stopped at epoch ~420, docs/benchmarks.md)")
     run = {"folder": "sparse-pccl-s5", "seed": 5, "epochs": 3000, "commit": "a" * 40,
            "machine": "AMD EPYC", "reused_from": None,
            "resumes": [{"epoch": 37, "replay_restored": False}]}

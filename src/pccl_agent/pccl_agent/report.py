@@ -174,15 +174,18 @@ def run_resumes(run: Run) -> list[dict[str, Any]] | None:
 
 
 def describe_resumes(resumes: list[dict[str, Any]] | None) -> str:
-    """One table cell: "unbroken", or each resume's epoch, replay and commit."""
+    """One table cell: "unbroken", or each resume's epoch, replay and commit. An entry added
+    to an older record by hand says where it comes from (``reconstructed_from``), and may
+    not know the epoch exactly."""
     if resumes is None:
         return "*not recorded*"
     if not resumes:
         return "unbroken"
     return "; ".join(
-        f"at epoch {r['epoch']}, "
+        (f"at epoch {r['epoch']}, " if r.get("epoch") is not None else "")
         + ("replay restored" if r.get("replay_restored") else "**empty replay**")
         + (f", {r['commit'][:10]}" if r.get("commit") else "")
+        + (f" ({r['reconstructed_from']})" if r.get("reconstructed_from") else "")
         for r in resumes)
 
 
