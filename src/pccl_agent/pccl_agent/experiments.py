@@ -251,6 +251,14 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "sparse-precise-gain-0.25+planar-wrist+clip-q+no-curriculum": (
         "sparse", "none", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
                            "ddpg.clip_target_q=true")),
+    # The same bound on the dense preset rows (their returns are <= 1 too): whether it can
+    # join --preset precise without costing the dense reward anything.
+    "precise-gain-0.25+log-reward+planar-wrist+clip-q": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "ddpg.clip_target_q=true")),
+    "precise-gain-0.25+log-reward+planar-wrist+clip-q+no-curriculum": (
+        "dense", "none", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "ddpg.clip_target_q=true")),
     "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                                                       "ddpg.normalize_inputs=true")),
     "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
