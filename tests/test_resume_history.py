@@ -8,7 +8,7 @@ from pathlib import Path
 
 from pccl_agent.checkpoint import load_checkpoint
 from pccl_agent.machine import source_commit
-from pccl_agent.report import describe_resumes, runs_table
+from pccl_agent.report import describe_resumes, headline, runs_table
 
 
 def test_an_unbroken_run_has_an_empty_history(tmp_path: Path, small_trainer) -> None:
@@ -73,3 +73,21 @@ def test_the_report_marks_empty_replay_resumes_and_unrecorded_histories() -> Non
             if line.startswith("| sparse/pccl")]
     assert rows == ["| sparse/pccl | sparse-pccl-s5 | 5 | 3000 | aaaaaaaaaa | AMD EPYC | "
                     "at epoch 37, **empty replay** |"]
+
+
+def test_the_headline_names_runs_resumed_from_an_empty_replay() -> None:
+    def cell(runs: list[tuple[str, list | None]]) -> dict:
+        return {"seeds": list(range(len(runs))), "e_m": 0.02,
+                "final_eval_success": {"mean": 0.5, "std": 0.1, "per_seed": [0.4, 0.6]},
+                "env_steps": {"mean": 1000.0, "std": 0.0},
+                "runs": [{"folder": f, "resumes": r} for f, r in runs]}
+
+    restored = [{"epoch": 100, "replay_restored": True}]
+    empty = [{"epoch": None, "replay_restored": False}]
+    clean = headline("g", {"sparse/pccl": cell([("sparse-pccl-s0", restored)]),
+                           "sparse/ddpg": cell([("sparse-ddpg-s0", None)])})
+    assert len(clean) == 1 and "empty replay" not in clean[0]
+    flagged = headline("g", {"sparse/pccl": cell([("sparse-pccl-s0", []),
+                                                  ("sparse-pccl-s3", empty)]),
+                             "sparse/ddpg": cell([("sparse-ddpg-s3", restored + empty)])})
+    assert flagged[0].endswith("its seed: sparse-pccl-s3, sparse-ddpg-s3 (runs table).")

@@ -370,6 +370,12 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened, "cells": cells}
 
 
+def empty_replay_runs(cell: dict[str, Any]) -> list[str]:
+    """The run folders of a cell that went on from an empty replay buffer after a resume."""
+    return [r["folder"] for r in cell["runs"]
+            if any(not x.get("replay_restored") for x in r.get("resumes") or [])]
+
+
 def headline(name: str, cells: dict[str, dict]) -> list[str]:
     """One line per reward of a paper grid: PCCL against the baseline at e_m, and the env
     steps each used (the load-free measure of cost), computed from the cells."""
@@ -385,6 +391,10 @@ def headline(name: str, cells: dict[str, dict]) -> list[str]:
                    f"success at e_m = {pccl['e_m']:g}; PCCL used {abs(steps):.0%} "
                    f"{'fewer' if steps >= 0 else 'more'} env steps "
                    f"({pccl['env_steps']['mean']:,.0f} against {ddpg['env_steps']['mean']:,.0f}).")
+        broken = empty_replay_runs(pccl) + empty_replay_runs(ddpg)
+        if broken:
+            out[-1] += (f" Resumed from an empty replay buffer, so not the unbroken run of "
+                        f"its seed: {', '.join(broken)} (runs table).")
     return out
 
 
