@@ -372,7 +372,7 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
 
 def empty_replay_runs(cell: dict[str, Any]) -> list[str]:
     """The run folders of a cell that went on from an empty replay buffer after a resume."""
-    return [r["folder"] for r in cell["runs"]
+    return [r["folder"] for r in cell.get("runs", [])
             if any(not x.get("replay_restored") for x in r.get("resumes") or [])]
 
 
