@@ -37,7 +37,9 @@ def test_paper_grid_is_reward_by_method_by_seed_with_scaled_decay() -> None:
 
 def test_the_precise_recipe_grid_is_the_presets_rows_and_their_baselines() -> None:
     grid = experiments.paper_grid(seeds=2, epochs=1500, eval_every=50, recipe="precise")
-    assert grid.name == "paper-precise-1500ep"
+    # a revision of the recipe is its own grid, so no record of another revision meets it
+    assert experiments.RECIPE_REVISIONS["precise"] == 2
+    assert grid.name == "paper-precise-v2-1500ep"
     for spec in grid.specs:
         assert spec.sets == experiments.ABLATIONS[
             experiments.RECIPE_ROWS["precise"][spec.reward]][2]
@@ -181,6 +183,11 @@ def test_an_identical_finished_run_is_copied_not_retrained(tiny_grid, tmp_path: 
     assert provenance["reused_from"] == f"{grid.name}/{spec.name}"
     assert provenance["commit"] == json.loads((source / "provenance.json").read_text())[
         "commit"]
+    # a copy of the copy still names the run that trained it
+    third = copy / "paper-third-2ep" / spec.name
+    experiments.adopt_run(reused, third, spec, copy)
+    assert json.loads((third / "provenance.json").read_text())["reused_from"] == \
+        f"{grid.name}/{spec.name}"
     report.write_report(copy, tmp_path / "out")
     text = (tmp_path / "out" / "README.md").read_text()
     assert f"copy of {grid.name}/{spec.name}" in text

@@ -309,13 +309,12 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
                  "--no-progress",  # no epochs, no decay; the runner's checkpointing
                  *[arg for item in RESUME_SETS for arg in ("--set", item)]])).to_dict()
             assert from_preset["train"]["epochs"] == PRESET_EPOCHS
-            if reward == "sparse":
-                # decay scaled the same way (1250 of 1500 epochs); only the dense penalty's
-                # shape differs, which sparse reward never reads.
+            if reward == "sparse":  # decay scaled the same way (1250 of 1500 epochs)
                 assert from_preset["curriculum"]["decay_epochs"] == 1250
                 assert from_preset["curriculum"]["e0"] == 0.25
-                assert from_preset["task"].pop("dense_shape") == "log"
-                assert from_row["task"].pop("dense_shape") == "linear"
+            # the per-reward parts: the log penalty for dense, the bounded target for sparse
+            assert (from_preset["task"]["dense_shape"] == "log") == (reward == "dense")
+            assert from_preset["ddpg"]["clip_target_q"] == (reward == "sparse")
             assert from_row == from_preset, row
     assert train.resolve_config(train.build_parser().parse_args(
         ["--preset", "precise", "--decay-epochs", "700"])).curriculum.decay_epochs == 700

@@ -50,7 +50,7 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "precise": {
         "task": {"step_scaling": "goal_distance", "step_gain": 0.25,
                  "goal_error_features": True, "goal_error_units": "direction",
-                 "dense_shape": "log", "wrist_coupling_rule": "planar"},
+                 "wrist_coupling_rule": "planar"},
         "goals": {"wrist_coupling_rule": "planar"},
         "curriculum": {"em": 0.02},
         "train": {"epochs": 1500},
@@ -65,12 +65,27 @@ of three 1500-epoch seeds, against 0.55-0.87 with the paper's linear one), the p
 coupling (no jump for the coupled arm to chatter across: 894 of 900 goals reached at 2 cm
 over three seeds, against 822 with the paper's rule) and the curriculum tightening to
 2 cm / 0.02 rad in 1500 epochs, the budget it was measured at, with the paper's decay
-scaled to it (``scaled_decay_epochs``: 500 epochs dense, 1250 sparse): the ablation rows
-``precise-gain-0.25+log-reward+planar-wrist`` and ``sparse-precise-gain-0.25+planar-wrist``
-at ``--epochs 1500`` (docs/results/README.md, docs/benchmarks.md section 11; the log
-penalty does not touch sparse reward). Left out, measured worse or no
+scaled to it (``scaled_decay_epochs``: 500 epochs dense, 1250 sparse), and for sparse
+reward the bounded TD target (``PRESET_REWARD_OVERRIDES``): the ablation rows
+``precise-gain-0.25+log-reward+planar-wrist`` and
+``sparse-precise-gain-0.25+planar-wrist+clip-q`` at ``--epochs 1500``
+(``experiments.RECIPE_ROWS``; docs/results/README.md, docs/benchmarks.md section 11).
+Left out, measured worse or no
 better: epsilon relabelling, input normalization, e_m = 0.01, a free wrist_1, first-branch
 goals, random starts and failed-goal retries."""
+
+PRESET_REWARD_OVERRIDES: dict[str, dict[str, dict[str, dict[str, Any]]]] = {
+    "precise": {
+        "dense": {"task": {"dense_shape": "log"}},
+        "sparse": {"ddpg": {"clip_target_q": True}},
+    },
+}
+"""What a preset adds for one reward only, over ``PRESETS``: the log-distance penalty is the
+dense reward's shape (sparse never reads it); the bounded TD target (``clip_target_q``)
+helps only sparse: at 2 cm over five seeds, sparse PCCL 0.96 +- 0.01 with it against
+0.76 +- 0.25 without (one unclipped seed collapsed as its mean Q passed 1), dense PCCL
+0.98 +- 0.01 with it against 0.99 +- 0.00 without (docs/benchmarks.md, "A bounded TD
+target")."""
 
 PRESET_EPOCHS = 1500
 """The run length each non-paper preset was measured at (its ablation row's ``--epochs``)."""
@@ -83,6 +98,8 @@ def preset_overrides(name: str, reward: str = "dense") -> dict[str, dict[str, An
     if name not in PRESETS:
         raise ConfigError(f"unknown preset '{name}'; known: {sorted(PRESETS)}")
     out = {section: dict(fields) for section, fields in PRESETS[name].items()}
+    for section, fields in PRESET_REWARD_OVERRIDES.get(name, {}).get(reward, {}).items():
+        out.setdefault(section, {}).update(fields)
     epochs = out.get("train", {}).get("epochs")
     curriculum = out.setdefault("curriculum", {})
     if epochs is not None and "decay_epochs" not in curriculum and reward in PAPER_CURRICULUM:

@@ -114,9 +114,15 @@ _PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
 _PLANAR_WRIST = ("task.wrist_coupling_rule=planar", "goals.wrist_coupling_rule=planar")
 RECIPE_ROWS: dict[str, dict[str, str]] = {
     "precise": {"dense": "precise-gain-0.25+log-reward+planar-wrist",
-                "sparse": "sparse-precise-gain-0.25+planar-wrist"}}
+                "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"}}
 """Per reward, the ablation row each train preset was chosen from (a test keeps the preset
 and these rows identical); ``experiments --recipe NAME`` runs the paper's grid with them."""
+RECIPE_REVISIONS: dict[str, int] = {"precise": 2}
+"""How many times each recipe's rows have changed, so that each revision's grid has its own
+name (``paper_grid``) and its records never meet another revision's: a record is never
+replaced by a run of the same name, and a changed recipe would otherwise leave its grid
+unable to restore or record. 'precise' revision 1 (grid ``paper-precise-1500ep``, kept as
+recorded) had the sparse row without the bounded TD target; revision 2 adds it."""
 PRESET_ROWS = {name: rows["dense"] for name, rows in RECIPE_ROWS.items()}
 """The dense row of each preset (the report names it beside the ablation table)."""
 
@@ -299,7 +305,8 @@ def paper_grid(seeds: int, epochs: int, eval_every: int, recipe: str = "paper") 
     if recipe == "paper":
         name = "paper" if epochs == PAPER_EPOCHS else f"paper-{epochs}ep"
     else:
-        name = f"paper-{recipe}-{epochs}ep"
+        revision = RECIPE_REVISIONS.get(recipe, 1)
+        name = f"paper-{recipe}{f'-v{revision}' if revision > 1 else ''}-{epochs}ep"
     return Grid(name, specs)
 
 
@@ -359,8 +366,9 @@ def adopt_run(source: Path, dest: Path, spec: RunSpec, root: Path) -> None:
         restore_record(source, dest)
     provenance = json.loads((dest / "provenance.json").read_text())
     provenance["spec"]["group"] = spec.group
-    provenance["reused_from"] = str(source.relative_to(root)) \
-        if source.is_relative_to(root) else str(source)
+    # A copy of a copy names the run that trained it, not the copy it was taken from.
+    provenance.setdefault("reused_from", str(source.relative_to(root))
+                          if source.is_relative_to(root) else str(source))
     (dest / "provenance.json").write_text(json.dumps(provenance, indent=2))
 
 

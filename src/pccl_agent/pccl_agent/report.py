@@ -19,6 +19,7 @@ import csv
 import io
 import json
 import math
+import re
 import statistics
 import sys
 import time
@@ -293,6 +294,19 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
     plt.close(fig)
 
 
+def current_recipe(runs: list[Run]) -> str | None:
+    """The recipe ('paper', or a preset's: ``experiments.RECIPE_ROWS``) that every run of a
+    paper grid trained with, as the code defines it now; None for a grid of an earlier
+    revision of a recipe (``experiments.RECIPE_REVISIONS``), kept as it was recorded."""
+    from pccl_agent.experiments import RECIPES, recipe_sets
+
+    for recipe in RECIPES:
+        if all(tuple(r.provenance["spec"]["sets"]) == recipe_sets(recipe, r.reward)
+               for r in runs):
+            return recipe
+    return None
+
+
 # -- markdown ------------------------------------------------------------------------------
 def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str], dict]:
     by_cell: dict[tuple[str, str], list[Run]] = {}
@@ -315,6 +329,13 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
                       for reward, sets in sorted(recipe.items())) + ". The paper's question "
                   "(does the curriculum beat DDPG at the fixed final precision?) asked of a "
                   "recipe that learns to it.", ""]
+    recipe_now = current_recipe(runs)
+    if recipe_now is None:
+        lines += ["**An earlier revision of a recipe**, kept as it was recorded: "
+                  "`train --preset` and `experiments --recipe` no longer train exactly these "
+                  "settings (`experiments.RECIPE_REVISIONS` says what changed).", ""]
+    elif recipe_now != "paper":
+        lines += [f"These are the settings `train --preset {recipe_now}` trains with.", ""]
     if shortened:
         lines += [f"**Shortened protocol: {epochs} epochs, not the paper's 3000**, with the "
                   f"curriculum's decay length scaled by {epochs}/3000 (dense "
@@ -367,7 +388,8 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     if unfinished:
         lines += [f"Unfinished runs (not in the tables): {', '.join(unfinished)}", ""]
     lines += runs_table(cells)
-    return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened, "cells": cells}
+    return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened,
+                   "recipe": recipe_now, "cells": cells}
 
 
 def empty_replay_runs(cell: dict[str, Any]) -> list[str]:
@@ -376,9 +398,15 @@ def empty_replay_runs(cell: dict[str, Any]) -> list[str]:
             if any(not x.get("replay_restored") for x in r.get("resumes") or [])]
 
 
-def headline(name: str, cells: dict[str, dict]) -> list[str]:
+def headline(name: str, cells: dict[str, dict], earlier_revision: bool = False
+             ) -> list[str]:
     """One line per reward of a paper grid: PCCL against the baseline at e_m, and the env
-    steps each used (the load-free measure of cost), computed from the cells."""
+    steps each used (the load-free measure of cost), computed from the cells. A grid of an
+    earlier revision of its recipe gets one line saying so: the short version is about what
+    the code trains now."""
+    if earlier_revision:
+        return [f"- `{name}`: an earlier revision of its recipe, kept as it was recorded "
+                "(its section below)."]
     out = []
     for reward in ("dense", "sparse"):
         ddpg, pccl = cells.get(f"{reward}/ddpg"), cells.get(f"{reward}/pccl")
@@ -559,14 +587,18 @@ DIFFERENCES = """## Where we differ from the paper, and the choices it leaves op
 """
 
 
-def _grid_order(path: Path) -> tuple[int, int, str]:
-    """Paper grids first, the longest first (the full one before shortened ones), then the
-    ablations."""
+def _grid_order(path: Path) -> tuple[int, int, int, str]:
+    """Paper grids first, the longest first (the full one before shortened ones), a recipe's
+    latest revision before its earlier ones, then the ablations."""
+    from pccl_agent.config import PAPER_EPOCHS
+
     name = path.name
     if not name.startswith("paper"):
-        return (1, 0, name)
-    epochs = 3000 if name == "paper" else int("".join(c for c in name if c.isdigit()) or 0)
-    return (0, -epochs, name)
+        return (1, 0, 0, name)
+    shortened = re.search(r"-(\d+)ep$", name)  # paper-1500ep, paper-precise-v2-1500ep
+    epochs = int(shortened.group(1)) if shortened else PAPER_EPOCHS
+    revision = re.search(r"-v(\d+)-", name)
+    return (0, -epochs, -int(revision.group(1)) if revision else -1, name)
 
 
 def _report_command(root: Path, records: Path | None, out: Path) -> str:
@@ -628,7 +660,8 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
             continue
         if grid.name.startswith("paper"):
             section, data = _paper_grid_section(grid.name, runs, out)
-            headlines += headline(grid.name, data["cells"])
+            headlines += headline(grid.name, data["cells"],
+                                  earlier_revision=data["recipe"] is None)
         else:
             section, data = _ablation_section(grid.name, runs)
         sections += section

@@ -75,10 +75,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="starting recipe: paper (default: the paper's Table I and task) or "
                         "precise (the ablation table's best for 2 cm / 0.02 rad: fine-motion "
                         "steps near the goal at gain 0.25, scale-free goal-error inputs, the "
-                        "log-distance dense penalty, the planar wrist coupling, e_m 0.02 in "
-                        "1500 epochs with the paper's decay scaled to them; measured at 2 cm "
-                        "0.99 dense over 5 seeds, 0.96 sparse over 3 and 0.76 over 5, "
-                        "see docs/results; --print-config shows it all)")
+                        "log-distance dense penalty, the planar wrist coupling, for sparse "
+                        "the bounded TD target, e_m 0.02 in 1500 epochs with the paper's "
+                        "decay scaled to them; measured at 2 cm 0.99 dense and 0.96 sparse "
+                        "over 5 seeds, see docs/results; --print-config shows it all)")
     p.add_argument("--config", metavar="FILE.yaml",
                    help="YAML with sections train/task/ddpg/replay/curriculum/goals")
     p.add_argument("--reward", choices=("dense", "sparse"), help="reward (default dense)")
