@@ -51,7 +51,7 @@ report: $(STAMP)
 ## Fig. 1: renders of a trained policy reaching a goal. Without ARGS, the report's two
 ## figures from the committed run records; ARGS="--checkpoint RUN_DIR --out F.png" for others.
 FIG1_PAPER := docs/results/runs/paper/dense-pccl-s0
-FIG1_PRECISE := docs/results/runs/paper-precise-1500ep/dense-pccl-s0
+FIG1_PRECISE := docs/results/runs/paper-precise-v2-1500ep/dense-pccl-s0
 fig1: $(STAMP)
 ifeq ($(strip $(ARGS)),)
 	$(PY) -m pccl_agent.render --checkpoint $(FIG1_PAPER) --out docs/results/fig1.png --min-steps 6
