@@ -63,6 +63,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.reacher",
     "pccl_agent.experiments",
     "pccl_agent.report",
+    "pccl_agent.run_stats",
     "pccl_agent.run_records",
     "pccl_agent.machine",
     "pccl_agent.affinity",

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pccl_agent.report import REACH_THRESHOLDS, Run, cell_summary, first_reach, reach_table
+from pccl_agent.report import reach_table
+from pccl_agent.run_stats import REACH_THRESHOLDS, Run, cell_summary, first_reach
 
 
 def run(seed: int, successes: list[float | str], eval_every: int = 10) -> Run:
@@ -50,7 +51,8 @@ def test_the_table_counts_only_seeds_that_got_there() -> None:
 
 
 def test_the_headline_compares_pccl_with_the_baseline_per_reward() -> None:
-    from pccl_agent.report import headline, mean_std
+    from pccl_agent.report import headline
+    from pccl_agent.run_stats import mean_std
 
     def cell(success: list[float], steps: list[float]) -> dict:
         return {"seeds": list(range(len(success))), "e_m": 0.02,

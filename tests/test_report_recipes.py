@@ -7,7 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from pccl_agent.experiments import RECIPE_ROWS, paper_grid, recipe_sets
-from pccl_agent.report import Run, _grid_order, current_recipe, headline, mean_std
+from pccl_agent.report import _grid_order, headline
+from pccl_agent.run_stats import Run, current_recipe, mean_std
 
 
 def grid_runs(sets_for: dict[str, tuple[str, ...]]) -> list[Run]:

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from pccl_agent.report import _precision_targets, mean_std
+from pccl_agent.report import _precision_targets
+from pccl_agent.run_stats import mean_std
 
 
 def cell(rates: list[float], wall_s: float = 800.0, epochs: int = 1500) -> dict:

@@ -39,6 +39,7 @@ from pathlib import Path
 import yaml
 
 from pccl_agent.config import PAPER_EPOCHS, PRESET_EPOCHS, scaled_decay_epochs
+from pccl_agent.evaluate import DEFAULT_LADDER
 from pccl_agent.machine import machine_facts, source_commit
 from pccl_agent.run_records import (
     DEFAULT_RECORDS,
@@ -53,7 +54,8 @@ from pccl_agent.run_records import (
 METHODS = {"ddpg": "none", "pccl": "pccl"}
 """Method -> ``train --curriculum``: the multi-goal DDPG baseline at fixed e_m, and PCCL."""
 REWARDS = ("dense", "sparse")
-LADDER = "0.01,0.02,0.05,0.1"
+LADDER = ",".join(f"{e:g}" for e in DEFAULT_LADDER)
+"""The precisions every final evaluation reports (``evaluate --ladder``), besides e_m."""
 REAL_ROBOT_STANDIN = {"arm_mode": "dynamic", "position_noise_std": 0.002,
                       "actuation_delay_s": 0.05}
 """Table III's 'real' column here: the dynamic arm (servos, gravity, settling), joint

@@ -15,24 +15,25 @@ Usage: python -m pccl_agent.report [--root runs/experiments] [--records docs/res
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import json
-import math
 import re
-import statistics
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from pccl_agent.machine import machine_facts
-from pccl_agent.run_records import DEFAULT_RECORDS, EVAL_FILES, read_metrics_text
+from pccl_agent.run_records import DEFAULT_RECORDS
+from pccl_agent.run_stats import (
+    LADDER,
+    REACH_THRESHOLDS,
+    Run,
+    cell_summary,
+    current_recipe,
+    learning_curves,
+    load_runs,
+)
 
-LADDER = (0.01, 0.02, 0.05, 0.10)
 PAPER_TABLE_II_S = {("dense", "ddpg"): 22 * 3600 + 29 * 60 + 6, ("sparse", "ddpg"): 52.5 * 3600,
                     ("dense", "pccl"): 18 * 3600 + 1 * 60 + 33,
                     ("sparse", "pccl"): 19 * 3600 + 41 * 60 + 20}
@@ -43,84 +44,7 @@ PAPER_TABLE_III = {("dense", "ddpg"): (0.950, 0.950), ("sparse", "ddpg"): (0.000
 METHOD_LABEL = {"ddpg": "DDPG (fixed e_m)", "pccl": "PCCL-DDPG"}
 
 
-@dataclass
-class Run:
-    """One finished or unfinished run folder, as measured."""
-
-    path: Path
-    group: str
-    reward: str
-    seed: int
-    config: dict[str, Any]
-    provenance: dict[str, Any]
-    metrics: list[dict[str, str]] = field(default_factory=list)
-    summary: dict[str, Any] | None = None
-    evals: dict[str, dict[str, Any]] = field(default_factory=dict)
-
-    @property
-    def complete(self) -> bool:
-        return self.summary is not None and {"kinematic", "standin"} <= set(self.evals)
-
-    @property
-    def epochs_run(self) -> int:
-        return len(self.metrics)
-
-    @property
-    def em(self) -> float:
-        return float(self.config["curriculum"]["em"])
-
-    def rung(self, which: str, epsilon: float) -> dict[str, Any]:
-        for r in self.evals[which]["results"]:
-            if math.isclose(r["epsilon"], epsilon):
-                return r
-        raise KeyError(f"{self.path}: no evaluation at epsilon {epsilon}")
-
-
-def _read_json(path: Path) -> dict[str, Any] | None:
-    return json.loads(path.read_text()) if path.exists() else None
-
-
-def _load_run(path: Path) -> Run | None:
-    """A run folder or a run record (``run_records``) as a Run; None without a config."""
-    config_path = path / "config.yaml"
-    if not config_path.exists():
-        return None
-    provenance = json.loads((path / "provenance.json").read_text())
-    spec = provenance["spec"]
-    run = Run(path, spec["group"], spec["reward"], int(spec["seed"]),
-              yaml.safe_load(config_path.read_text()), provenance)
-    if (metrics := read_metrics_text(path)) is not None:
-        run.metrics = list(csv.DictReader(io.StringIO(metrics)))
-    run.summary = _read_json(path / "summary.json")
-    for which, name in EVAL_FILES.items():
-        data = _read_json(path / name)
-        if data is not None:
-            run.evals[which] = data
-    return run
-
-
-def load_runs(grid_dir: Path, records_dir: Path | None = None) -> list[Run]:
-    """Every run of a grid that has its provenance (started by ``experiments``): the run
-    folders under ``grid_dir``, and the records under ``records_dir`` of runs that have no
-    folder there (a fresh clone has only the records)."""
-    def runs_in(directory: Path | None) -> dict[str, Path]:
-        if directory is None or not directory.is_dir():
-            return {}
-        return {p.name: p for p in directory.iterdir()
-                if not p.name.startswith(".") and (p / "provenance.json").exists()}
-
-    paths = {**runs_in(records_dir), **runs_in(grid_dir)}  # a run folder wins over a record
-    runs = [_load_run(paths[name]) for name in sorted(paths)]
-    return [run for run in runs if run is not None]
-
-
-# -- statistics ----------------------------------------------------------------------------
-def mean_std(values: list[float]) -> dict[str, Any]:
-    return {"mean": statistics.fmean(values) if values else None,
-            "std": statistics.pstdev(values) if len(values) > 1 else 0.0 if values else None,
-            "per_seed": values}
-
-
+# -- formatting ----------------------------------------------------------------------------
 def fmt_ms(stats: dict[str, Any], digits: int = 3) -> str:
     if stats["mean"] is None:
         return "-"
@@ -143,37 +67,6 @@ def fmt_duration(seconds: float) -> str:
     return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m{seconds % 60:02d}s"
 
 
-REACH_THRESHOLDS = (0.25, 0.9)
-"""Evaluation successes at e_m that count as 'learning' and 'learned' for the time-to-learn
-table: the paper's claim is speed, and a final success alone does not say which method got
-there first (0.25 is within reach of the paper recipe's runs here, 0.9 of the precise
-recipe's)."""
-
-
-def first_reach(run: Run, threshold: float) -> dict[str, float] | None:
-    """Epoch (1-based), env steps and training wall time after the first evaluation of
-    ``run`` at or above ``threshold``; None if no evaluation got there."""
-    for row in run.metrics:
-        if row.get("eval_success") not in (None, "") and \
-                float(row["eval_success"]) >= threshold - 1e-9:
-            return {"epoch": int(row["epoch"]) + 1, "env_steps": float(row["env_steps"]),
-                    "wall_s": float(row["wall_s"])}
-    return None
-
-
-def run_machine(run: Run) -> str:
-    """The CPU a run trained on, from its provenance (runs before 2026-12-17 did not
-    record it)."""
-    return run.provenance.get("machine", {}).get("cpu", "not recorded")
-
-
-def run_resumes(run: Run) -> list[dict[str, Any]] | None:
-    """Where a run was stopped and continued (``Trainer.restore``), or None where its
-    training summary predates the resume history (runs trained before 2026-12-18)."""
-    resumes = (run.summary or {}).get("resumes")
-    return None if resumes is None else list(resumes)
-
-
 def describe_resumes(resumes: list[dict[str, Any]] | None) -> str:
     """One table cell: "unbroken", or each resume's epoch, replay and commit. An entry added
     to an older record by hand says where it comes from (``reconstructed_from``), and may
@@ -188,58 +81,6 @@ def describe_resumes(resumes: list[dict[str, Any]] | None) -> str:
         + (f", {r['commit'][:10]}" if r.get("commit") else "")
         + (f" ({r['reconstructed_from']})" if r.get("reconstructed_from") else "")
         for r in resumes)
-
-
-def cell_summary(runs: list[Run]) -> dict[str, Any]:
-    """The summary.json entry of one group (all its complete runs)."""
-    done = [r for r in runs if r.complete]
-    em = done[0].em if done else None
-    out: dict[str, Any] = {
-        "seeds": [r.seed for r in done],
-        "epochs": [r.epochs_run for r in done],
-        "e_m": em,
-        "final_eval_success": mean_std([r.rung("kinematic", r.em)["success_rate"]
-                                        for r in done]),
-        "final_eval_success_standin": mean_std([r.rung("standin", r.em)["success_rate"]
-                                                for r in done]),
-        "env_steps": mean_std([float(r.summary["env_steps"]) for r in done]),
-        "wall_s": mean_std([float(r.summary["wall_s"]) for r in done]),
-        "commits": sorted({r.provenance["commit"] for r in done}),
-        "dirty_source": any(r.provenance.get("dirty", True) for r in done),
-        "unfinished": [r.path.name for r in runs if not r.complete],
-        "config": done[0].config if done else None,
-        "runs": [{"folder": r.path.name, "seed": r.seed, "epochs": r.epochs_run,
-                  "commit": r.provenance["commit"], "machine": run_machine(r),
-                  "reused_from": r.provenance.get("reused_from"),
-                  "resumes": run_resumes(r)} for r in done],
-        "machines": sorted({run_machine(r) for r in done}),
-    }
-    out["reach"] = {}
-    for threshold in REACH_THRESHOLDS:
-        reached = [(r.seed, hit) for r in done if (hit := first_reach(r, threshold))]
-        out["reach"][f"{threshold:g}"] = {
-            "seeds": [seed for seed, _ in reached],
-            **{key: mean_std([hit[key] for _, hit in reached])
-               for key in ("epoch", "env_steps", "wall_s")}}
-    for which in ("kinematic", "standin"):
-        out[f"ladder_{which}"] = {
-            f"{eps:g}": mean_std([r.rung(which, eps)["success_rate"] for r in done])
-            for eps in LADDER}
-        out[f"median_pos_err_{which}"] = mean_std(
-            [r.rung(which, r.em)["median_pos_err"] for r in done])
-        out[f"median_orient_err_{which}"] = mean_std(
-            [r.rung(which, r.em)["median_orient_err"] for r in done])
-    return out
-
-
-def learning_curves(runs: list[Run], column: str) -> tuple[list[int], list[list[float]]]:
-    """Epochs (1-based, as 'after epoch k') where every run has ``column``, and the values."""
-    per_run = []
-    for r in runs:
-        per_run.append({int(row["epoch"]) + 1: float(row[column]) for row in r.metrics
-                        if row.get(column) not in (None, "")})
-    common = sorted(set.intersection(*(set(d) for d in per_run))) if per_run else []
-    return common, [[d[e] for d in per_run] for e in common]
 
 
 # -- figures -------------------------------------------------------------------------------
@@ -292,19 +133,6 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def current_recipe(runs: list[Run]) -> str | None:
-    """The recipe ('paper', or a preset's: ``experiments.RECIPE_ROWS``) that every run of a
-    paper grid trained with, as the code defines it now; None for a grid of an earlier
-    revision of a recipe (``experiments.RECIPE_REVISIONS``), kept as it was recorded."""
-    from pccl_agent.experiments import RECIPES, recipe_sets
-
-    for recipe in RECIPES:
-        if all(tuple(r.provenance["spec"]["sets"]) == recipe_sets(recipe, r.reward)
-               for r in runs):
-            return recipe
-    return None
 
 
 # -- markdown ------------------------------------------------------------------------------
