@@ -64,6 +64,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.experiments",
     "pccl_agent.report",
     "pccl_agent.run_stats",
+    "pccl_agent.recipes",
     "pccl_agent.run_records",
     "pccl_agent.machine",
     "pccl_agent.affinity",

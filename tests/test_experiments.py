@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
-from pccl_agent import experiments, report, run_records
+from pccl_agent import experiments, recipes, report, run_records
 from pccl_agent.experiments import Grid, RunSpec, commands_for, is_complete, run_grid
 from pccl_agent.machine import cpu_model
 from pccl_agent.train import build_parser, resolve_config
@@ -38,13 +38,13 @@ def test_paper_grid_is_reward_by_method_by_seed_with_scaled_decay() -> None:
 def test_the_precise_recipe_grid_is_the_presets_rows_and_their_baselines() -> None:
     grid = experiments.paper_grid(seeds=2, epochs=1500, eval_every=50, recipe="precise")
     # a revision of the recipe is its own grid, so no record of another revision meets it
-    assert experiments.RECIPE_REVISIONS["precise"] == 2
+    assert recipes.RECIPE_REVISIONS["precise"] == 2
     assert grid.name == "paper-precise-v2-1500ep"
     for spec in grid.specs:
-        assert spec.sets == experiments.ABLATIONS[
-            experiments.RECIPE_ROWS["precise"][spec.reward]][2]
+        assert spec.sets == recipes.ABLATIONS[
+            recipes.RECIPE_ROWS["precise"][spec.reward]][2]
         # every cell is an ablation row too, so a finished row is reused, not retrained
-        assert (spec.reward, spec.curriculum, spec.sets) in experiments.ABLATIONS.values()
+        assert (spec.reward, spec.curriculum, spec.sets) in recipes.ABLATIONS.values()
     assert {s.curriculum for s in grid.specs} == {"none", "pccl"}
     with pytest.raises(ValueError, match="unknown recipe"):
         experiments.paper_grid(1, 10, 10, recipe="fastest")
@@ -317,7 +317,7 @@ def test_list_prints_every_ablation_row(capsys: pytest.CaptureFixture, tmp_path:
     assert experiments.main(["--list", "--root", str(tmp_path), "--records", "",
                              "--report", ""]) == 0
     out = capsys.readouterr().out
-    assert all(name in out for name in experiments.ABLATIONS)
+    assert all(name in out for name in recipes.ABLATIONS)
     assert list(tmp_path.iterdir()) == []  # nothing ran
 
 

@@ -6,7 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pccl_agent.experiments import RECIPE_ROWS, paper_grid, recipe_sets
+from pccl_agent.experiments import paper_grid
+from pccl_agent.recipes import RECIPE_ROWS, recipe_sets
 from pccl_agent.report import _grid_order, headline
 from pccl_agent.run_stats import Run, current_recipe, mean_std
 

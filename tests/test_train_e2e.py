@@ -291,7 +291,8 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
         [arg for item in preset_set_items("precise") for arg in ("--set", item)]))
     assert via_set.to_dict() == precise.to_dict()
     from pccl_agent.config import PRESET_EPOCHS
-    from pccl_agent.experiments import ABLATIONS, RECIPE_ROWS, RESUME_SETS, RunSpec
+    from pccl_agent.experiments import RESUME_SETS, RunSpec
+    from pccl_agent.recipes import ABLATIONS, RECIPE_ROWS
 
     for preset, rows in RECIPE_ROWS.items():
         for reward, row in rows.items():

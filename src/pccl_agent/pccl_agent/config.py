@@ -69,7 +69,7 @@ scaled to it (``scaled_decay_epochs``: 500 epochs dense, 1250 sparse), and for s
 reward the bounded TD target (``PRESET_REWARD_OVERRIDES``): the ablation rows
 ``precise-gain-0.25+log-reward+planar-wrist`` and
 ``sparse-precise-gain-0.25+planar-wrist+clip-q`` at ``--epochs 1500``
-(``experiments.RECIPE_ROWS``; docs/results/README.md, docs/benchmarks.md section 11).
+(``recipes.RECIPE_ROWS``; docs/results/README.md, docs/benchmarks.md section 11).
 Left out, measured worse or no
 better: epsilon relabelling, input normalization, e_m = 0.01, a free wrist_1, first-branch
 goals, random starts and failed-goal retries."""

@@ -161,7 +161,7 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     if recipe_now is None:
         lines += ["**An earlier revision of a recipe**, kept as it was recorded: "
                   "`train --preset` and `experiments --recipe` no longer train exactly these "
-                  "settings (`experiments.RECIPE_REVISIONS` says what changed).", ""]
+                  "settings (`recipes.RECIPE_REVISIONS` says what changed).", ""]
     elif recipe_now != "paper":
         lines += [f"These are the settings `train --preset {recipe_now}` trains with.", ""]
     if shortened:
@@ -350,7 +350,7 @@ def _precision_targets(cells: dict[str, dict], rewards: dict[str, str]) -> list[
 
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
     from pccl_agent.config import PRESET_EPOCHS
-    from pccl_agent.experiments import ABLATIONS, PRESET_ROWS
+    from pccl_agent.recipes import ABLATIONS, PRESET_ROWS
 
     groups: dict[str, list[Run]] = {}
     for r in runs:

@@ -180,10 +180,10 @@ def learning_curves(runs: list[Run], column: str) -> tuple[list[int], list[list[
 
 
 def current_recipe(runs: list[Run]) -> str | None:
-    """The recipe ('paper', or a preset's: ``experiments.RECIPE_ROWS``) that every run of a
+    """The recipe ('paper', or a preset's: ``recipes.RECIPE_ROWS``) that every run of a
     paper grid trained with, as the code defines it now; None for a grid of an earlier
-    revision of a recipe (``experiments.RECIPE_REVISIONS``), kept as it was recorded."""
-    from pccl_agent.experiments import RECIPES, recipe_sets
+    revision of a recipe (``recipes.RECIPE_REVISIONS``), kept as it was recorded."""
+    from pccl_agent.recipes import RECIPES, recipe_sets
 
     for recipe in RECIPES:
         if all(tuple(r.provenance["spec"]["sets"]) == recipe_sets(recipe, r.reward)

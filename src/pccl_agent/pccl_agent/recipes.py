@@ -1,0 +1,190 @@
+"""The named training recipes of the experiment runner: the ablation rows (one changed
+config per row, ``experiments --grid ablations``) and, per train preset, the rows it was
+chosen from (``experiments --recipe NAME`` runs the paper's grid on them). Each is a list of
+``train --set`` items, so a row says exactly what it changes from the paper's recipe."""
+
+from __future__ import annotations
+
+_PRECISE_INPUTS = ("task.step_scaling=goal_distance", "task.goal_error_features=true",
+                   "task.goal_error_units=direction")
+_PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
+_PLANAR_WRIST = ("task.wrist_coupling_rule=planar", "goals.wrist_coupling_rule=planar")
+RECIPE_ROWS: dict[str, dict[str, str]] = {
+    "precise": {"dense": "precise-gain-0.25+log-reward+planar-wrist",
+                "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"}}
+"""Per reward, the ablation row each train preset was chosen from (a test keeps the preset
+and these rows identical); ``experiments --recipe NAME`` runs the paper's grid with them."""
+RECIPE_REVISIONS: dict[str, int] = {"precise": 2}
+"""How many times each recipe's rows have changed, so that each revision's grid has its own
+name (``experiments.paper_grid``) and its records never meet another revision's: a record is never
+replaced by a run of the same name, and a changed recipe would otherwise leave its grid
+unable to restore or record. 'precise' revision 1 (grid ``paper-precise-1500ep``, kept as
+recorded) had the sparse row without the bounded TD target; revision 2 adds it."""
+PRESET_ROWS = {name: rows["dense"] for name, rows in RECIPE_ROWS.items()}
+"""The dense row of each preset (the report names it beside the ablation table)."""
+
+ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
+    "paper": ("dense", "pccl", ()),
+    "normalize+quat": ("dense", "pccl", ("ddpg.normalize_inputs=true", "task.encoding=quat")),
+    "her-future": ("dense", "pccl", ("replay.her_strategy=future",)),
+    "cubic-action": ("dense", "pccl", ("task.action_power=3.0",)),
+    "action-scale-0.1": ("dense", "pccl", ("task.action_scale=0.1",)),
+    "utd-4x": ("dense", "pccl", ("ddpg.updates_per_epoch=256",)),
+    "goal-error": ("dense", "pccl", ("task.goal_error_features=true",)),
+    "goal-error+eps-tightest": ("dense", "pccl", ("task.goal_error_features=true",
+                                                  "replay.epsilon_relabel=tightest")),
+    "td3": ("dense", "pccl", ("ddpg.algorithm=td3",)),
+    "sac": ("dense", "pccl", ("ddpg.algorithm=sac",)),
+    "adaptive-curriculum": ("dense", "adaptive", ()),
+    "eps-tightest": ("dense", "pccl", ("replay.epsilon_relabel=tightest",)),
+    "normalize": ("dense", "pccl", ("ddpg.normalize_inputs=true",)),
+    "her+eps-tightest": ("dense", "pccl", ("replay.her_strategy=future",
+                                           "replay.epsilon_relabel=tightest")),
+    "utd-4x-small-nets": ("dense", "pccl", ("ddpg.updates_per_epoch=256",
+                                            "ddpg.hidden=[256, 256]")),
+    "utd-4x-small-nets+goal-error+eps-tightest": (
+        "dense", "pccl", ("ddpg.updates_per_epoch=256", "ddpg.hidden=[256, 256]",
+                          "task.goal_error_features=true", "replay.epsilon_relabel=tightest")),
+    "step-scaling": ("dense", "pccl", ("task.step_scaling=goal_distance",)),
+    "direction": ("dense", "pccl", ("task.goal_error_features=true",
+                                    "task.goal_error_units=direction")),
+    "step-scaling+direction": ("dense", "pccl", ("task.step_scaling=goal_distance",
+                                                 "task.goal_error_features=true",
+                                                 "task.goal_error_units=direction")),
+    "step-scaling+direction+eps-tightest": (
+        "dense", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
+                          "task.goal_error_units=direction", "replay.epsilon_relabel=tightest")),
+    "step-scaling+direction+gain-0.5": ("dense", "pccl", ("task.step_scaling=goal_distance",
+                                                          "task.goal_error_features=true",
+                                                          "task.goal_error_units=direction",
+                                                          "task.step_gain=0.5")),
+    "step-scaling+direction+gain-0.5+td3": ("dense", "pccl", (
+        "task.step_scaling=goal_distance", "task.goal_error_features=true",
+        "task.goal_error_units=direction", "task.step_gain=0.5", "ddpg.algorithm=td3")),
+    "step-scaling+direction+gain-0.5+normalize": ("dense", "pccl", (
+        "task.step_scaling=goal_distance", "task.goal_error_features=true",
+        "task.goal_error_units=direction", "task.step_gain=0.5", "ddpg.normalize_inputs=true")),
+    "step-scaling+direction+utd-4x-small-nets": (
+        "dense", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
+                          "task.goal_error_units=direction", "ddpg.updates_per_epoch=256",
+                          "ddpg.hidden=[256, 256]")),
+    "sparse-step-scaling+direction+eps-tightest": (
+        "sparse", "pccl", ("task.step_scaling=goal_distance", "task.goal_error_features=true",
+                           "task.goal_error_units=direction",
+                           "replay.epsilon_relabel=tightest")),
+    "precise+eps-tightest": ("dense", "pccl", ("task.step_scaling=goal_distance",
+                                               "task.goal_error_features=true",
+                                               "task.goal_error_units=direction",
+                                               "replay.epsilon_relabel=tightest",
+                                               "curriculum.em=0.02")),
+    "precise-gain-1.5": ("dense", "pccl", _PRECISE_BASE),
+    "precise-gain-0.5": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
+    "precise-gain-0.25": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25")),
+    "precise-gain-0.25+free-wrist": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
+                                                       "task.wrist_coupling=false")),
+    "precise-gain-0.25+em-0.01": ("dense", "pccl", (*_PRECISE_INPUTS, "curriculum.em=0.01",
+                                                    "task.step_gain=0.25")),
+    "precise-gain-0.25+log-reward": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
+                                                       "task.dense_shape=log")),
+    "precise-gain-0.25+log-reward+free-wrist": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "task.wrist_coupling=false")),
+    "precise-gain-0.25+log-reward+em-0.01": (
+        "dense", "pccl", (*_PRECISE_INPUTS, "curriculum.em=0.01", "task.step_gain=0.25",
+                          "task.dense_shape=log")),
+    # The paper's question (does the curriculum speed learning up?) asked of a recipe that
+    # learns: the same rows at the fixed final precision from the first epoch.
+    "precise-gain-0.25+log-reward+no-curriculum": (
+        "dense", "none", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log")),
+    "sparse-precise-gain-0.25+no-curriculum": (
+        "sparse", "none", (*_PRECISE_BASE, "task.step_gain=0.25")),
+    "precise-gain-0.25+log-reward+random-start-0.5": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.random_start_fraction=0.5")),
+    "precise-gain-0.25+log-reward+random-start-0.5+retry-0.3": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.random_start_fraction=0.5",
+                          "train.retry_failed_goal_fraction=0.3")),
+    "precise-gain-0.25+log-reward+wrist-full": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "task.wrist_catch_up=full")),
+    # The goals the preset still misses, trained on more often (docs/benchmarks.md, 11).
+    "precise-gain-0.25+log-reward+first-branch-0.2": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.first_branch_goal_fraction=0.2")),
+    "precise-gain-0.25+log-reward+first-branch-0.2+random-start-0.5": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.first_branch_goal_fraction=0.2",
+                          "train.random_start_fraction=0.5")),
+    "precise-gain-0.25+log-reward+first-branch-0.2+wrist-full": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "train.first_branch_goal_fraction=0.2", "task.wrist_catch_up=full")),
+    # The coupling without the paper's jump (goal_sampler.WRIST_COUPLING_RULES): most of the
+    # preset's failures are goals on, or paths across, the paper rule's first branch.
+    "precise-gain-0.25+log-reward+planar-wrist": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST)),
+    "precise-gain-0.25+log-reward+planar-wrist+random-start-0.5": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "train.random_start_fraction=0.5")),
+    "sparse-precise-gain-0.25+planar-wrist": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST)),
+    # The paper's baseline (DDPG at the fixed final precision) on the best recipe: the
+    # preset's rows with --curriculum none (the 'precise' recipe of the paper grid).
+    "precise-gain-0.25+log-reward+planar-wrist+no-curriculum": (
+        "dense", "none", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST)),
+    "sparse-precise-gain-0.25+planar-wrist+no-curriculum": (
+        "sparse", "none", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST)),
+    # Sparse reaches e_m only at 5/6 of the run under the paper's decay: a shorter one
+    # (absolute epochs, not scaled with --epochs) and the success-driven one.
+    "sparse-precise-gain-0.25+planar-wrist+decay-500": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
+                           "curriculum.decay_epochs=500")),
+    "sparse-precise-gain-0.25+planar-wrist+adaptive": (
+        "sparse", "adaptive", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST)),
+    "sparse-precise-gain-0.25+planar-wrist+random-start-0.5": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
+                           "train.random_start_fraction=0.5")),
+    # The precise sparse grid's seed-4 PCCL run collapsed (0.89 -> 0.09) as its mean Q
+    # passed 1, a return no policy can get: the bootstrapped value bounded by it.
+    "sparse-precise-gain-0.25+planar-wrist+clip-q": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
+                           "ddpg.clip_target_q=true")),
+    "sparse-precise-gain-0.25+planar-wrist+clip-q+no-curriculum": (
+        "sparse", "none", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
+                           "ddpg.clip_target_q=true")),
+    # The same bound on the dense preset rows (their returns are <= 1 too): whether it can
+    # join --preset precise without costing the dense reward anything.
+    "precise-gain-0.25+log-reward+planar-wrist+clip-q": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "ddpg.clip_target_q=true")),
+    "precise-gain-0.25+log-reward+planar-wrist+clip-q+no-curriculum": (
+        "dense", "none", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "ddpg.clip_target_q=true")),
+    "precise-gain-0.25+normalize": ("dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
+                                                      "ddpg.normalize_inputs=true")),
+    "sparse-precise-gain-0.5": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.5")),
+    "sparse-precise-gain-0.25": ("sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25")),
+    "sparse-precise-gain-0.25+random-start-0.5": (
+        "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
+                           "train.random_start_fraction=0.5")),
+    "sparse-paper": ("sparse", "pccl", ()),
+    "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
+    "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
+                                                   "replay.epsilon_relabel=tightest")),
+}
+"""Ablation rows: name -> (reward, curriculum, --set items); same seeds and goals for all."""
+
+
+RECIPES = ("paper", *RECIPE_ROWS)
+"""What the paper grid trains: the paper's recipe, or a preset's (``RECIPE_ROWS``)."""
+
+
+def recipe_sets(recipe: str, reward: str) -> tuple[str, ...]:
+    """The ``--set`` items of ``recipe`` for ``reward`` (none for the paper's own)."""
+    if recipe == "paper":
+        return ()
+    if recipe not in RECIPE_ROWS:
+        raise ValueError(f"unknown recipe '{recipe}'; known: {list(RECIPES)}")
+    return ABLATIONS[RECIPE_ROWS[recipe][reward]][2]
