@@ -34,3 +34,28 @@ def test_too_slow_too_long_or_too_low_is_not_met() -> None:
 
 def test_no_multi_seed_rows_no_lines() -> None:
     assert _precision_targets({"x": cell([1.0])}, {"x": "dense"}) == []
+
+
+def paper_cell(success: list[float], steps: float, em: float = 0.02) -> dict:
+    return {"seeds": list(range(len(success))), "e_m": em,
+            "final_eval_success": mean_std(success), "env_steps": mean_std([steps])}
+
+
+def test_the_papers_claims_are_checked_per_reward_from_the_cells() -> None:
+    from pccl_agent.report import paper_claims
+
+    cells = {"dense/ddpg": paper_cell([0.98, 0.97], 800.0),
+             "dense/pccl": paper_cell([0.99, 0.98, 0.97], 600.0),  # mean 0.98: met
+             "sparse/ddpg": paper_cell([0.6], 900.0),
+             "sparse/pccl": paper_cell([0.70, 0.72], 500.0)}  # 0.71 < 0.715
+    (line,) = paper_claims("g", cells)
+    assert line.startswith("- `g` against the paper's claims, at e_m = 0.02: ")
+    dense, sparse = line.split("; sparse")
+    assert "dense PCCL 0.98 against >= 0.98, in fewer env steps" in dense
+    assert "**met**" in dense
+    assert "**not met**" in sparse and "the baseline 0.60" in sparse
+    # as accurate as PCCL must be, but slower than the baseline: the dense claim fails
+    slower = {**cells, "dense/pccl": paper_cell([1.0], 900.0)}
+    assert "in more env steps than the baseline: **not met**" in paper_claims("g", slower)[0]
+    # a grid without both methods of a reward makes no claim about it
+    assert paper_claims("g", {"dense/pccl": cells["dense/pccl"]}) == []

@@ -254,6 +254,42 @@ def headline(name: str, cells: dict[str, dict], earlier_revision: bool = False
     return out
 
 
+PAPER_CLAIMS = {"dense": 0.98, "sparse": 0.715}
+"""What the paper's Table III has PCCL reach in simulation (0.982 dense, 0.715 sparse): the
+targets a paper grid's PCCL cells are checked against, dense also in fewer env steps than
+the fixed-e_m baseline (the paper's claim is speed)."""
+
+
+def paper_claims(name: str, cells: dict[str, dict]) -> list[str]:
+    """One line for a paper grid: are the paper's claims for PCCL met by its cells (success
+    at the grid's e_m against ``PAPER_CLAIMS``, dense env steps against the baseline)?"""
+    parts = []
+    for reward, target in PAPER_CLAIMS.items():
+        ddpg, pccl = cells.get(f"{reward}/ddpg"), cells.get(f"{reward}/pccl")
+        if not ddpg or not pccl or not ddpg["seeds"] or not pccl["seeds"]:
+            continue
+        success = pccl["final_eval_success"]["mean"]
+        reached = success >= target - 1e-9  # counts over 100 goals, compared as such
+        claim = f"{reward} PCCL {success:.2f} against >= {target:g}"
+        if reward == "dense":
+            fewer = pccl["env_steps"]["mean"] < ddpg["env_steps"]["mean"]
+            claim += (f", in {'fewer' if fewer else 'more'} env steps than the baseline: "
+                      f"**{'met' if reached and fewer else 'not met'}**")
+        else:
+            claim += (f": **{'met' if reached else 'not met'}** (the baseline "
+                      f"{ddpg['final_eval_success']['mean']:.2f}; the paper's 0.00)")
+        parts.append(claim)
+    if not parts:
+        return []
+    return [f"- `{name}` against the paper's claims, at e_m = {cells_em(cells):g}: "
+            + "; ".join(parts) + "."]
+
+
+def cells_em(cells: dict[str, dict]) -> float:
+    """The final precision of a grid's runs (one per grid: its recipe's)."""
+    return next(c["e_m"] for c in cells.values() if c["seeds"])
+
+
 def reach_table(cells: dict[str, dict]) -> list[str]:
     """Epochs, env steps and wall time until the first evaluation at or above each of
     ``REACH_THRESHOLDS``, per method and reward, over the seeds that got there."""
@@ -488,8 +524,10 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
             continue
         if grid.name.startswith("paper"):
             section, data = _paper_grid_section(grid.name, runs, out)
-            headlines += headline(grid.name, data["cells"],
-                                  earlier_revision=data["recipe"] is None)
+            earlier = data["recipe"] is None
+            headlines += headline(grid.name, data["cells"], earlier_revision=earlier)
+            if not earlier:
+                headlines += paper_claims(grid.name, data["cells"])
         else:
             section, data = _ablation_section(grid.name, runs)
         sections += section
