@@ -1,15 +1,48 @@
-"""Which recipe a paper grid of the report trained with, as the code defines it now: a grid
-of an earlier revision of a recipe is kept as recorded and said to be one, in its section
-and in the headline, and grids are ordered by the epochs in their names."""
+"""Which recipe, and which revision of it, a paper grid of the report trained: a grid of an
+earlier revision of a recipe is kept as recorded and said to be one, in its section and in
+the headline; grids are ordered by the epochs and revisions in their names."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from pccl_agent.experiments import paper_grid
-from pccl_agent.recipes import RECIPE_ROWS, recipe_sets
-from pccl_agent.report import _grid_order, headline
-from pccl_agent.run_stats import Run, current_recipe, mean_std
+import pytest
+
+from pccl_agent.experiments import paper_grid, parse_paper_grid_name
+from pccl_agent.recipes import RECIPE_REVISIONS, RECIPE_ROWS, RECIPES, recipe_sets
+from pccl_agent.report import _grid_order, _paper_grid_section, grid_recipe, headline
+from pccl_agent.run_records import DEFAULT_RECORDS
+from pccl_agent.run_stats import Run, current_recipe, load_runs, mean_std
+
+REPO = Path(__file__).resolve().parents[1]
+
+PINNED_ROWS = {("precise", 2): {"dense": "precise-gain-0.25+log-reward+planar-wrist",
+                                "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"}}
+"""The rows of each recipe's current revision. If this test fails because a recipe's rows
+changed, raise its ``RECIPE_REVISIONS`` entry and pin the new rows here: the new revision
+then trains (or copies) a grid of its own instead of meeting the old one's records."""
+
+
+def test_each_recipe_revision_has_its_pinned_rows() -> None:
+    assert {(r, RECIPE_REVISIONS[r]): rows for r, rows in RECIPE_ROWS.items()} == PINNED_ROWS
+
+
+@pytest.mark.parametrize("recipe", RECIPES)
+@pytest.mark.parametrize("epochs", [3000, 1500, 300])
+def test_a_paper_grid_name_says_its_recipe_revision_and_epochs(recipe: str,
+                                                               epochs: int) -> None:
+    name = paper_grid(1, epochs, 10, recipe=recipe).name
+    assert parse_paper_grid_name(name) == (recipe, RECIPE_REVISIONS.get(recipe, 1), epochs)
+    assert grid_recipe(name) == (recipe, False)  # what the code trains now
+
+
+def test_names_of_earlier_revisions_and_other_grids() -> None:
+    assert parse_paper_grid_name("paper-precise-1500ep") == ("precise", 1, 1500)
+    assert grid_recipe("paper-precise-1500ep") == ("precise", True)
+    assert grid_recipe("paper-2ep") == ("paper", False)  # whatever --set items its runs had
+    for other in ("ablations-1500ep", "paper-precise", "paper-precise-v-1500ep", "papers"):
+        assert parse_paper_grid_name(other) is None
+        assert grid_recipe(other) == (None, False)
 
 
 def grid_runs(sets_for: dict[str, tuple[str, ...]]) -> list[Run]:
@@ -31,7 +64,18 @@ def test_a_grid_is_the_recipe_whose_sets_every_run_has() -> None:
     assert current_recipe(grid_runs(revision_1)) is None
     # a grid mixing two recipes is no recipe either
     assert current_recipe(grid_runs({"dense": precise["dense"], "sparse": ()})) is None
-    assert set(RECIPE_ROWS) == {"precise"}
+
+
+def test_the_committed_precise_grids_are_told_apart_in_their_sections(tmp_path: Path) -> None:
+    records = REPO / DEFAULT_RECORDS
+    old, now = "paper-precise-1500ep", "paper-precise-v2-1500ep"
+    lines, data = _paper_grid_section(old, load_runs(tmp_path / "none", records / old), tmp_path)
+    assert data["earlier_revision"] and data["recipe"] == "precise"
+    assert "**An earlier revision of the `precise` recipe**" in "\n".join(lines)
+    lines, data = _paper_grid_section(now, load_runs(tmp_path / "none", records / now), tmp_path)
+    text = "\n".join(lines)
+    assert not data["earlier_revision"] and "earlier revision" not in text
+    assert "These are the settings `train --preset precise` trains with." in text
 
 
 def test_the_headline_says_a_grid_is_an_earlier_revision() -> None:
@@ -48,12 +92,10 @@ def test_the_headline_says_a_grid_is_an_earlier_revision() -> None:
                    "was recorded (its section below)."]
 
 
-def test_grids_are_ordered_paper_first_longest_first_by_the_epochs_in_the_name() -> None:
+def test_grids_are_ordered_paper_first_longest_first_latest_revision_first() -> None:
     names = ["ablations-1500ep", "paper-300ep", "paper-precise-v2-1500ep",
              "paper-precise-1500ep", "paper"]
     ordered = [p.name for p in sorted((Path(n) for n in names), key=_grid_order)]
-    # the v2 in a name is not part of its epochs (it once read as 21500); the latest
-    # revision of a recipe comes before its earlier ones
+    # the v2 in a name is not part of its epochs (a digit scan once read it as 21500)
     assert ordered == ["paper", "paper-precise-v2-1500ep", "paper-precise-1500ep",
                        "paper-300ep", "ablations-1500ep"]
-    assert paper_grid(1, 1500, 50, recipe="precise").name == "paper-precise-v2-1500ep"

@@ -319,6 +319,12 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
             assert from_row == from_preset, row
     assert train.resolve_config(train.build_parser().parse_args(
         ["--preset", "precise", "--decay-epochs", "700"])).curriculum.decay_epochs == 700
+    # SAC has no bounded target: the sparse preset's clip is refused with what to do about it
+    sac = ["--preset", "precise", "--reward", "sparse", "--set", "ddpg.algorithm=sac"]
+    with pytest.raises(ConfigError, match=r"add --set ddpg\.clip_target_q=false"):
+        train.resolve_config(train.build_parser().parse_args(sac))
+    assert train.resolve_config(train.build_parser().parse_args(
+        [*sac, "--set", "ddpg.clip_target_q=false"])).ddpg.algorithm == "sac"
     assert set(PRESETS) == {"paper", "precise"}
     with pytest.raises(ConfigError, match="unknown preset"):
         preset_overrides("fastest")

@@ -85,7 +85,9 @@ dense reward's shape (sparse never reads it); the bounded TD target (``clip_targ
 helps only sparse: at 2 cm over five seeds, sparse PCCL 0.96 +- 0.01 with it against
 0.76 +- 0.25 without (one unclipped seed collapsed as its mean Q passed 1), dense PCCL
 0.98 +- 0.01 with it against 0.99 +- 0.00 without (docs/benchmarks.md, "A bounded TD
-target")."""
+target"). SAC has no such bound, so ``--preset precise --reward sparse`` with
+``ddpg.algorithm=sac`` needs ``--set ddpg.clip_target_q=false`` too (the config error says
+so)."""
 
 PRESET_EPOCHS = 1500
 """The run length each non-paper preset was measured at (its ablation row's ``--epochs``)."""

@@ -134,7 +134,8 @@ class DDPGConfig:
             ("target_q_max", True, "must be a finite number"),
             ("clip_target_q", not (self.clip_target_q and self.algorithm == "sac"),
              "is for ddpg and td3 (SAC's soft target adds an entropy bonus that has no such "
-             "bound)"),
+             "bound; train --preset precise sets it for sparse reward: add --set "
+             "ddpg.clip_target_q=false)"),
         ]
         for name, ok, why in checks:
             value = getattr(self, name)

@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -126,6 +127,22 @@ def paper_grid(seeds: int, epochs: int, eval_every: int, recipe: str = "paper") 
         revision = RECIPE_REVISIONS.get(recipe, 1)
         name = f"paper-{recipe}{f'-v{revision}' if revision > 1 else ''}-{epochs}ep"
     return Grid(name, specs)
+
+
+_PAPER_GRID_NAME = re.compile(
+    r"paper(?:-(?P<recipe>[a-z][a-z0-9_]*)(?:-v(?P<revision>\d+))?)?-(?P<epochs>\d+)ep")
+
+
+def parse_paper_grid_name(name: str) -> tuple[str, int, int] | None:
+    """(recipe, revision, epochs) of a paper grid's folder name as ``paper_grid`` writes it
+    ('paper', 'paper-1500ep', 'paper-precise-1500ep', 'paper-precise-v2-1500ep'), or None
+    for any other name."""
+    if name == "paper":
+        return "paper", 1, PAPER_EPOCHS
+    match = _PAPER_GRID_NAME.fullmatch(name)
+    if match is None:
+        return None
+    return (match["recipe"] or "paper", int(match["revision"] or 1), int(match["epochs"]))
 
 
 def ablation_grid(seeds: int, epochs: int, eval_every: int,

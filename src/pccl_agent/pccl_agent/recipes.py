@@ -15,13 +15,13 @@ RECIPE_ROWS: dict[str, dict[str, str]] = {
 """Per reward, the ablation row each train preset was chosen from (a test keeps the preset
 and these rows identical); ``experiments --recipe NAME`` runs the paper's grid with them."""
 RECIPE_REVISIONS: dict[str, int] = {"precise": 2}
-"""How many times each recipe's rows have changed, so that each revision's grid has its own
-name (``experiments.paper_grid``) and its records never meet another revision's: a record is never
-replaced by a run of the same name, and a changed recipe would otherwise leave its grid
-unable to restore or record. 'precise' revision 1 (grid ``paper-precise-1500ep``, kept as
-recorded) had the sparse row without the bounded TD target; revision 2 adds it."""
-PRESET_ROWS = {name: rows["dense"] for name, rows in RECIPE_ROWS.items()}
-"""The dense row of each preset (the report names it beside the ablation table)."""
+"""The revision of each recipe's rows: 1 for the first, raised by one whenever they change
+(``tests/test_report_recipes.py`` pins the rows of each revision). Each revision's grid has
+its own name (``experiments.paper_grid``), so its records never meet another revision's: a
+record is never replaced by a run of the same name, and a changed recipe would otherwise
+leave its grid unable to restore or record. 'precise' revision 1 (grid
+``paper-precise-1500ep``, kept as recorded) had the sparse row without the bounded TD
+target; revision 2 adds it."""
 
 ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "paper": ("dense", "pccl", ()),
@@ -146,8 +146,9 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "sparse-precise-gain-0.25+planar-wrist+random-start-0.5": (
         "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
                            "train.random_start_fraction=0.5")),
-    # The precise sparse grid's seed-4 PCCL run collapsed (0.89 -> 0.09) as its mean Q
-    # passed 1, a return no policy can get: the bootstrapped value bounded by it.
+    # The precise sparse grid's seed-4 PCCL run (revision 1) learned to 0.95 by epoch 1249
+    # and then collapsed to 0.27 as its mean Q passed 1, a return no policy can get: the
+    # bootstrapped value bounded by it.
     "sparse-precise-gain-0.25+planar-wrist+clip-q": (
         "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", *_PLANAR_WRIST,
                            "ddpg.clip_target_q=true")),

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
 import time
 from pathlib import Path
@@ -157,13 +156,18 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
                       for reward, sets in sorted(recipe.items())) + ". The paper's question "
                   "(does the curriculum beat DDPG at the fixed final precision?) asked of a "
                   "recipe that learns to it.", ""]
-    recipe_now = current_recipe(runs)
-    if recipe_now is None:
-        lines += ["**An earlier revision of a recipe**, kept as it was recorded: "
-                  "`train --preset` and `experiments --recipe` no longer train exactly these "
-                  "settings (`recipes.RECIPE_REVISIONS` says what changed).", ""]
-    elif recipe_now != "paper":
-        lines += [f"These are the settings `train --preset {recipe_now}` trains with.", ""]
+    recipe, earlier = grid_recipe(name)
+    if earlier:
+        lines += [f"**An earlier revision of the `{recipe}` recipe**, kept as it was recorded: "
+                  f"`train --preset {recipe}` and `experiments --recipe {recipe}` no longer "
+                  "train exactly these settings (`recipes.RECIPE_REVISIONS` says what "
+                  "changed).", ""]
+    elif recipe not in (None, "paper") and current_recipe(runs) == recipe:
+        from pccl_agent.config import PRESET_EPOCHS
+
+        lines += [f"These are the settings `train --preset {recipe}` trains with"
+                  + ("" if epochs == PRESET_EPOCHS else
+                     f", run for {epochs} epochs instead of its {PRESET_EPOCHS}") + ".", ""]
     if shortened:
         lines += [f"**Shortened protocol: {epochs} epochs, not the paper's 3000**, with the "
                   f"curriculum's decay length scaled by {epochs}/3000 (dense "
@@ -217,7 +221,20 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
         lines += [f"Unfinished runs (not in the tables): {', '.join(unfinished)}", ""]
     lines += runs_table(cells)
     return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened,
-                   "recipe": recipe_now, "cells": cells}
+                   "recipe": recipe, "earlier_revision": earlier, "cells": cells}
+
+
+def grid_recipe(name: str) -> tuple[str | None, bool]:
+    """The recipe a paper grid's name says it trained (None for a name ``paper_grid`` does
+    not write), and whether that is an earlier revision of the recipe than the code's."""
+    from pccl_agent.experiments import parse_paper_grid_name
+    from pccl_agent.recipes import RECIPE_REVISIONS
+
+    parsed = parse_paper_grid_name(name)
+    if parsed is None:
+        return None, False
+    recipe, revision, _ = parsed
+    return recipe, revision < RECIPE_REVISIONS.get(recipe, 1)
 
 
 def empty_replay_runs(cell: dict[str, Any]) -> list[str]:
@@ -386,7 +403,7 @@ def _precision_targets(cells: dict[str, dict], rewards: dict[str, str]) -> list[
 
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
     from pccl_agent.config import PRESET_EPOCHS
-    from pccl_agent.recipes import ABLATIONS, PRESET_ROWS
+    from pccl_agent.recipes import ABLATIONS, RECIPE_ROWS
 
     groups: dict[str, list[Run]] = {}
     for r in runs:
@@ -418,8 +435,9 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
               "cores, so it moves by up to ~2x with the load; compare learning by the ladder "
               "and env steps, and costs by `docs/benchmarks.md`.", ""]
     lines += _precision_targets(cells, {g: groups[g][0].reward for g in cells})
-    presets = [f"`train --preset {preset}` is the row `{row}` at {PRESET_EPOCHS} epochs"
-               for preset, row in PRESET_ROWS.items()
+    presets = [f"`train --preset {preset}` is the row `{row}` for {reward} reward at "
+               f"{PRESET_EPOCHS} epochs"
+               for preset, rows in RECIPE_ROWS.items() for reward, row in rows.items()
                if cells.get(row, {}).get("seeds") and epochs == PRESET_EPOCHS]
     if presets:
         lines += ["; ".join(presets) + ".", ""]
@@ -454,15 +472,13 @@ DIFFERENCES = """## Where we differ from the paper, and the choices it leaves op
 def _grid_order(path: Path) -> tuple[int, int, int, str]:
     """Paper grids first, the longest first (the full one before shortened ones), a recipe's
     latest revision before its earlier ones, then the ablations."""
-    from pccl_agent.config import PAPER_EPOCHS
+    from pccl_agent.experiments import parse_paper_grid_name
 
-    name = path.name
-    if not name.startswith("paper"):
-        return (1, 0, 0, name)
-    shortened = re.search(r"-(\d+)ep$", name)  # paper-1500ep, paper-precise-v2-1500ep
-    epochs = int(shortened.group(1)) if shortened else PAPER_EPOCHS
-    revision = re.search(r"-v(\d+)-", name)
-    return (0, -epochs, -int(revision.group(1)) if revision else -1, name)
+    parsed = parse_paper_grid_name(path.name)
+    if parsed is None:
+        return (1, 0, 0, path.name)
+    _, revision, epochs = parsed
+    return (0, -epochs, -revision, path.name)
 
 
 def _report_command(root: Path, records: Path | None, out: Path) -> str:
@@ -524,7 +540,7 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
             continue
         if grid.name.startswith("paper"):
             section, data = _paper_grid_section(grid.name, runs, out)
-            earlier = data["recipe"] is None
+            earlier = data["earlier_revision"]
             headlines += headline(grid.name, data["cells"], earlier_revision=earlier)
             if not earlier:
                 headlines += paper_claims(grid.name, data["cells"])
