@@ -171,12 +171,16 @@ def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
               "--no-progress", "--transport", "inproc", "--seed", "5",
               "--set", "train.checkpoint_every=1", "--set", "train.tensorboard=false"]
 
+    first_replays: dict[str, bytes] = {}
+
     def stopped_and_resumed(name: str, persist: bool) -> Path:
         run_dir = tmp_path / name
         first = run_train(*common, "--epochs", "1", "--run-dir", str(run_dir),
                           "--set", f"train.persist_replay={str(persist).lower()}")
         assert first.returncode == 0, first.stderr[-2000:]
         assert (run_dir / "replay.pt").exists() == persist
+        if persist:  # the epoch-1 replay, for the stale-replay check below
+            first_replays[name] = (run_dir / "replay.pt").read_bytes()
         again = run_train("--resume", str(run_dir), "--epochs", "2", "--no-progress")
         assert again.returncode == 0, again.stderr[-2000:]
         return run_dir
@@ -216,15 +220,11 @@ def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
     assert [r["replay_restored"] for r in resumes(lost)] == [False]
 
     # A replay older than its checkpoint (a kill between the two writes) is refused, and the
-    # refused resume changes nothing.
-    stale = tmp_path / "stale"
-    proc = run_train(*common, "--epochs", "1", "--run-dir", str(stale),
-                     "--set", "train.persist_replay=true")
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    older_replay = (stale / "replay.pt").read_bytes()
-    proc = run_train("--resume", str(stale), "--epochs", "2", "--no-progress")
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    (stale / "replay.pt").write_bytes(older_replay)
+    # refused resume changes nothing: the persisted run's epoch-2 checkpoint beside its
+    # epoch-1 replay.
+    stale = persisted
+    assert (stale / "replay.pt").read_bytes() != first_replays["persisted"]
+    (stale / "replay.pt").write_bytes(first_replays["persisted"])
     before = {p.name: p.read_bytes() for p in stale.iterdir() if p.is_file()}
     refused = run_train("--resume", str(stale), "--epochs", "3", "--no-progress")
     assert refused.returncode == 2
