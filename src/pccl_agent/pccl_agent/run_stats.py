@@ -190,3 +190,73 @@ def current_recipe(runs: list[Run]) -> str | None:
                for r in runs):
             return recipe
     return None
+
+
+def run_label(run: Run) -> str:
+    """'dense PCCL', 'sparse DDPG': a run's reward and method, as the tables name them."""
+    method = "PCCL" if run.provenance["spec"]["curriculum"] == "pccl" else "DDPG"
+    return f"{run.reward} {method}"
+
+
+def run_table(runs: list[Run], reach_threshold: float = REACH_THRESHOLDS[0]) -> str:
+    """A markdown table with one row per complete run: kinematic success at each ladder rung
+    (the run's own e_m marked), stand-in success at e_m, median final position error at e_m,
+    env steps, the first epoch whose evaluation reached ``reach_threshold``, and wall time.
+    This is the per-seed table of docs/benchmarks.md, read from the records rather than
+    copied by hand."""
+    done = [r for r in runs if r.complete]
+    if not done:
+        raise ValueError("no complete run among the given folders")
+    ems = {r.em for r in done}
+    if len(ems) != 1:
+        raise ValueError(f"the runs have different e_m ({sorted(ems)}); tabulate them apart")
+    em = ems.pop()
+    rungs = [f"{eps:.2f} (e_m)" if math.isclose(eps, em) else f"{eps:.2f}" for eps in LADDER]
+    header = ["run", *rungs, "stand-in at e_m", "median pos err", "env steps",
+              f"first >= {reach_threshold:.0%}".replace("%", " %"), "wall"]
+    lines = ["| " + " | ".join(header) + " |",
+             "|---|" + "---:|" * (len(header) - 1)]
+    for r in done:
+        hit = first_reach(r, reach_threshold)
+        cells = [f"{run_label(r)} s{r.seed}",
+                 *(f"{r.rung('kinematic', eps)['success_rate']:.2f}" for eps in LADDER),
+                 f"{r.rung('standin', em)['success_rate']:.2f}",
+                 f"{r.rung('kinematic', em)['median_pos_err'] * 100:.1f} cm",
+                 f"{int(r.summary['env_steps']):,}",
+                 f"epoch {hit['epoch']}" if hit else "never",
+                 f"{float(r.summary['wall_s']) / 60:.1f} min"]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m pccl_agent.run_stats",
+        description="Print the per-run table of docs/benchmarks.md (success over the "
+                    "precision ladder, stand-in success, median error, env steps, time to "
+                    "learn, wall time) for run folders or committed run records.",
+        epilog="example: python -m pccl_agent.run_stats docs/results/runs/paper/*-s7")
+    p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
+                   help="run folders (runs/experiments/GRID/NAME) or records "
+                        "(docs/results/runs/GRID/NAME) of one e_m")
+    p.add_argument("--reach", type=float, default=REACH_THRESHOLDS[0],
+                   choices=REACH_THRESHOLDS,
+                   help="evaluation success that counts as learning, for the 'first >=' "
+                        "column (default %(default)s; 0.9 suits the precise recipe)")
+    args = p.parse_args(argv)
+    runs = []
+    for path in args.runs:
+        if (run := _load_run(path)) is None:
+            p.error(f"{path}: not a run folder or run record (no config.yaml)")
+        runs.append(run)
+    try:
+        print(run_table(runs, args.reach))
+    except ValueError as exc:
+        p.error(str(exc))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
