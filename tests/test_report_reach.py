@@ -67,3 +67,25 @@ def test_the_headline_compares_pccl_with_the_baseline_per_reward() -> None:
     assert "25% fewer env steps (600 against 800)" in line
     cells["dense/pccl"] = cell([0.98], [1000.0])
     assert "25% more env steps" in headline("g", cells)[0]
+
+
+def test_the_per_seed_table_pairs_seeds_both_methods_finished() -> None:
+    from pccl_agent.report import headline, per_seed_table, seed_tally
+    from pccl_agent.run_stats import mean_std
+
+    def cell(seeds: list[int], success: list[float]) -> dict:
+        return {"seeds": seeds, "e_m": 0.05, "final_eval_success": mean_std(success),
+                "env_steps": mean_std([1000.0] * len(seeds))}
+
+    # Seed 3 has no baseline run yet: it is left out of the pairs, not paired with seed 2's.
+    cells = {"dense/ddpg": cell([0, 1, 2], [0.27, 0.30, 0.13]),
+             "dense/pccl": cell([0, 1, 2, 3], [0.39, 0.30, 0.11, 0.50])}
+    lines = per_seed_table(cells)
+    assert "| dense, seed | 0 | 1 | 2 |" in lines
+    assert "| PCCL - DDPG | +0.12 | +0.00 | -0.02 |" in lines
+    assert "dense: PCCL ahead on 1, level on 1, behind on 1 of 3 seeds." in lines
+    assert headline("g", cells)[0].endswith("; PCCL ahead on 1, level on 1, behind on 1 "
+                                            "of 3 seeds.")
+    # 0.29 and 0.28999999 are the same 29 successes of 100: level, not ahead.
+    assert seed_tally([(0, 0.29, 0.29 - 1e-12)]) == "level on 1 of 1 seeds"
+    assert per_seed_table({"dense/pccl": cells["dense/pccl"]}) == []

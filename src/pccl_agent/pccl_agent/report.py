@@ -214,6 +214,7 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     lines += ["", "'sim' is the kinematic arm the policies trained on; 'stand-in' is the "
               "dynamic arm with sensor noise and actuation latency (see below), our stand-in "
               "for the paper's real UR5e. **It is not a real robot.**", ""]
+    lines += per_seed_table(cells)
     lines += ladder_table(cells, "Precision ladder (kinematic arm)", "kinematic")
     lines += ladder_table(cells, "Precision ladder (stand-in arm)", "standin")
     unfinished = [n for c in cells.values() for n in c["unfinished"]]
@@ -243,6 +244,46 @@ def empty_replay_runs(cell: dict[str, Any]) -> list[str]:
             if any(not x.get("replay_restored") for x in r.get("resumes") or [])]
 
 
+def paired_seeds(ddpg: dict[str, Any], pccl: dict[str, Any]) -> list[tuple[int, float, float]]:
+    """(seed, DDPG success, PCCL success) at e_m for every seed both cells finished: a seed
+    fixes the evaluation goals, so the pair is the like-for-like comparison."""
+    baseline = dict(zip(ddpg["seeds"], ddpg["final_eval_success"]["per_seed"], strict=True))
+    return [(seed, baseline[seed], rate) for seed, rate in
+            zip(pccl["seeds"], pccl["final_eval_success"]["per_seed"], strict=True)
+            if seed in baseline]
+
+
+def seed_tally(pairs: list[tuple[int, float, float]]) -> str:
+    """'ahead on 7, level on 1, behind on 1 of 9 seeds': PCCL against DDPG, seed by seed
+    (success counts over 100 goals, so 'level' is equal counts)."""
+    ahead = sum(round(p * 100) > round(d * 100) for _, d, p in pairs)
+    behind = sum(round(p * 100) < round(d * 100) for _, d, p in pairs)
+    counts = {"ahead": ahead, "level": len(pairs) - ahead - behind, "behind": behind}
+    parts = [f"{word} on {n}" for word, n in counts.items() if n] or ["ahead on 0"]
+    return ", ".join(parts) + f" of {len(pairs)} seeds"
+
+
+def per_seed_table(cells: dict[str, dict]) -> list[str]:
+    """Kinematic success at e_m per seed and reward, DDPG beside PCCL: the spread behind the
+    means, and whether PCCL's lead holds seed by seed."""
+    lines: list[str] = []
+    for reward in ("dense", "sparse"):
+        ddpg, pccl = cells.get(f"{reward}/ddpg"), cells.get(f"{reward}/pccl")
+        if not ddpg or not pccl or not (pairs := paired_seeds(ddpg, pccl)):
+            continue
+        lines += [f"| {reward}, seed | " + " | ".join(str(seed) for seed, _, _ in pairs) + " |",
+                  "|---|" + "---:|" * len(pairs),
+                  "| DDPG | " + " | ".join(f"{d:.2f}" for _, d, _ in pairs) + " |",
+                  "| PCCL | " + " | ".join(f"{p:.2f}" for _, _, p in pairs) + " |",
+                  "| PCCL - DDPG | " + " | ".join(f"{p - d:+.2f}" for _, d, p in pairs)
+                  + " |", "",
+                  f"{reward}: PCCL {seed_tally(pairs)}.", ""]
+    if lines:
+        lines = ["### Per seed: success of the final policies at e_m (kinematic arm)", "",
+                 *lines]
+    return lines
+
+
 def headline(name: str, cells: dict[str, dict], earlier_revision: bool = False
              ) -> list[str]:
     """One line per reward of a paper grid: PCCL against the baseline at e_m, and the env
@@ -263,7 +304,9 @@ def headline(name: str, cells: dict[str, dict], earlier_revision: bool = False
                    f"{fmt_ms(ddpg['final_eval_success'], 2)} (n={len(ddpg['seeds'])}) "
                    f"success at e_m = {pccl['e_m']:g}; PCCL used {abs(steps):.0%} "
                    f"{'fewer' if steps >= 0 else 'more'} env steps "
-                   f"({pccl['env_steps']['mean']:,.0f} against {ddpg['env_steps']['mean']:,.0f}).")
+                   f"({pccl['env_steps']['mean']:,.0f} against {ddpg['env_steps']['mean']:,.0f})")
+        pairs = paired_seeds(ddpg, pccl)
+        out[-1] += f"; PCCL {seed_tally(pairs)}." if len(pairs) > 1 else "."
         broken = empty_replay_runs(pccl) + empty_replay_runs(ddpg)
         if broken:
             out[-1] += (f" Resumed from an empty replay buffer, so not the unbroken run of "
