@@ -39,4 +39,8 @@ def test_a_folder_without_a_config_is_a_clear_error(tmp_path: Path,
                                                     capsys: pytest.CaptureFixture) -> None:
     with pytest.raises(SystemExit):
         main([str(tmp_path)])
-    assert "not a run folder or run record" in capsys.readouterr().err
+    assert "not a run folder of `experiments` or a run record" in capsys.readouterr().err
+    (tmp_path / "config.yaml").write_text("train: {}\n")  # a plain `train` run folder
+    with pytest.raises(SystemExit):
+        main([str(tmp_path)])
+    assert "needs provenance.json" in capsys.readouterr().err

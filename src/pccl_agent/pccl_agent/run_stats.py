@@ -1,6 +1,8 @@
 """Runs as measured: the run folders ``experiments`` wrote and their committed records
 (``run_records``) read back, and the statistics of a group of them that the results report
-and its summary.json show (``report`` turns these into markdown and figures)."""
+and its summary.json show (``report`` turns these into markdown and figures).
+
+``python -m pccl_agent.run_stats RUN...`` prints the per-run table of docs/benchmarks.md."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ import io
 import json
 import math
 import statistics
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -248,9 +251,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     runs = []
     for path in args.runs:
-        if (run := _load_run(path)) is None:
-            p.error(f"{path}: not a run folder or run record (no config.yaml)")
+        if not (path / "provenance.json").exists() or (run := _load_run(path)) is None:
+            p.error(f"{path}: not a run folder of `experiments` or a run record "
+                    "(it needs provenance.json and config.yaml)")
         runs.append(run)
+    if unfinished := [str(r.path) for r in runs if not r.complete]:
+        print("not finished (left out): " + ", ".join(unfinished), file=sys.stderr)
     try:
         print(run_table(runs, args.reach))
     except ValueError as exc:
