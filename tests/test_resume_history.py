@@ -78,7 +78,8 @@ def test_the_report_marks_empty_replay_resumes_and_unrecorded_histories() -> Non
 def test_the_headline_names_runs_resumed_from_an_empty_replay() -> None:
     def cell(runs: list[tuple[str, list | None]]) -> dict:
         return {"seeds": list(range(len(runs))), "e_m": 0.02,
-                "final_eval_success": {"mean": 0.5, "std": 0.1, "per_seed": [0.4, 0.6]},
+                "final_eval_success": {"mean": 0.5, "std": 0.1,
+                                       "per_seed": [0.4, 0.6][:len(runs)]},
                 "env_steps": {"mean": 1000.0, "std": 0.0},
                 "runs": [{"folder": f, "resumes": r} for f, r in runs]}
 
