@@ -83,9 +83,18 @@ def test_the_per_seed_table_pairs_seeds_both_methods_finished() -> None:
     lines = per_seed_table(cells)
     assert "| dense, seed | 0 | 1 | 2 |" in lines
     assert "| PCCL - DDPG | +0.12 | +0.00 | -0.02 |" in lines
-    assert "dense: PCCL ahead on 1, level on 1, behind on 1 of 3 seeds." in lines
-    assert headline("g", cells)[0].endswith("; PCCL ahead on 1, level on 1, behind on 1 "
-                                            "of 3 seeds.")
+    tally = "ahead on 1, level on 1, behind on 1 of 3 seeds (one-sided sign test p = 0.75)"
+    assert f"dense: PCCL {tally}." in lines
+    assert headline("g", cells)[0].endswith(f"; PCCL {tally}.")
     # 0.29 and 0.28999999 are the same 29 successes of 100: level, not ahead.
     assert seed_tally([(0, 0.29, 0.29 - 1e-12)]) == "level on 1 of 1 seeds"
     assert per_seed_table({"dense/pccl": cells["dense/pccl"]}) == []
+
+
+def test_the_sign_test_is_exact() -> None:
+    from pccl_agent.report import sign_test_p
+
+    assert sign_test_p(9, 0) == 0.5 ** 9          # nine of nine: 1/512
+    assert sign_test_p(4, 1) == 6 / 32            # C(5,4) + C(5,5) of 2^5
+    assert sign_test_p(0, 3) == 1.0
+    assert sign_test_p(1, 1) == 0.75

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -253,14 +254,25 @@ def paired_seeds(ddpg: dict[str, Any], pccl: dict[str, Any]) -> list[tuple[int, 
             if seed in baseline]
 
 
+def sign_test_p(ahead: int, behind: int) -> float:
+    """One-sided exact sign test: the chance of PCCL being ahead on ``ahead`` or more of the
+    ``ahead + behind`` untied seeds if, per seed, either method were as likely to lead."""
+    untied = ahead + behind
+    return sum(math.comb(untied, k) for k in range(ahead, untied + 1)) / 2 ** untied
+
+
 def seed_tally(pairs: list[tuple[int, float, float]]) -> str:
-    """'ahead on 7, level on 1, behind on 1 of 9 seeds': PCCL against DDPG, seed by seed
-    (success counts over 100 goals, so 'level' is equal counts)."""
+    """'ahead on 7, level on 1, behind on 1 of 9 seeds (sign test p = 0.035)': PCCL against
+    DDPG, seed by seed (success counts over 100 goals, so 'level' is equal counts). The sign
+    test asks only whether PCCL leads more often than chance, not by how much."""
     ahead = sum(round(p * 100) > round(d * 100) for _, d, p in pairs)
     behind = sum(round(p * 100) < round(d * 100) for _, d, p in pairs)
     counts = {"ahead": ahead, "level": len(pairs) - ahead - behind, "behind": behind}
     parts = [f"{word} on {n}" for word, n in counts.items() if n] or ["ahead on 0"]
-    return ", ".join(parts) + f" of {len(pairs)} seeds"
+    tally = ", ".join(parts) + f" of {len(pairs)} seeds"
+    if ahead + behind:
+        tally += f" (one-sided sign test p = {sign_test_p(ahead, behind):.2g})"
+    return tally
 
 
 def per_seed_table(cells: dict[str, dict]) -> list[str]:
