@@ -20,11 +20,11 @@ $(STAMP): requirements.txt requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/set
 
 ## Train on the embedded simulator with the paper's defaults (pass flags with ARGS="...").
 train: $(STAMP)
-	$(PY) -m pccl_agent.train $(ARGS)
+	$(PY) -m pccl_agent.apps.train $(ARGS)
 
 ## Train the ablation table's best recipe for 2 cm / 0.02 rad (train --preset precise).
 train-precise: $(STAMP)
-	$(PY) -m pccl_agent.train --preset precise $(ARGS)
+	$(PY) -m pccl_agent.apps.train --preset precise $(ARGS)
 
 ## Run the whole test suite (unit, ROS graph over real DDS, end-to-end smoke).
 test: $(STAMP)
@@ -42,11 +42,11 @@ bench: $(STAMP)
 ## The paper's grid (reward x method x 10 seeds, 3000 epochs; resumable) and the report in
 ## docs/results/. `make experiments ARGS=--quick` is a ~10 minute first look.
 experiments: $(STAMP)
-	$(PY) -m pccl_agent.experiments $(ARGS)
+	$(PY) -m pccl_agent.research.experiments $(ARGS)
 
 ## Rebuild docs/results/ from the run folders under runs/experiments and the records in docs/results/runs.
 report: $(STAMP)
-	$(PY) -m pccl_agent.report $(ARGS)
+	$(PY) -m pccl_agent.research.report $(ARGS)
 
 ## Fig. 1: renders of a trained policy reaching a goal. Without ARGS, the report's two
 ## figures from the committed run records; ARGS="--checkpoint RUN_DIR --out F.png" for others.
@@ -54,10 +54,10 @@ FIG1_PAPER := docs/results/runs/paper/dense-pccl-s0
 FIG1_PRECISE := docs/results/runs/paper-precise-v2-1500ep/dense-pccl-s0
 fig1: $(STAMP)
 ifeq ($(strip $(ARGS)),)
-	$(PY) -m pccl_agent.render --checkpoint $(FIG1_PAPER) --out docs/results/fig1.png --min-steps 6
-	$(PY) -m pccl_agent.render --checkpoint $(FIG1_PRECISE) --out docs/results/fig1-precise.png --min-steps 8
+	$(PY) -m pccl_agent.apps.render --checkpoint $(FIG1_PAPER) --out docs/results/fig1.png --min-steps 6
+	$(PY) -m pccl_agent.apps.render --checkpoint $(FIG1_PRECISE) --out docs/results/fig1-precise.png --min-steps 8
 else
-	$(PY) -m pccl_agent.render $(ARGS)
+	$(PY) -m pccl_agent.apps.render $(ARGS)
 endif
 
 clean-venv:

@@ -22,8 +22,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from pccl_agent.ddpg import DDPG, DDPGConfig, make_agent
-from pccl_agent.networks import Actor, Critic
+from pccl_agent.algos.ddpg import DDPG, DDPGConfig, make_agent
+from pccl_agent.algos.networks import Actor, Critic
 
 
 def make_batches(n: int, batch: int, obs_dim: int, act_dim: int, seed: int) -> list[dict]:

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pccl_agent.checkpoint import load_checkpoint, save_checkpoint
-from pccl_agent.replay_buffer import ReplayBuffer
-from pccl_agent.rollout import replay_fields
-from pccl_agent.task import ReachTask
+from pccl_agent.replay.buffer import ReplayBuffer
+from pccl_agent.task.reach import ReachTask
+from pccl_agent.training.checkpoint import load_checkpoint, save_checkpoint
+from pccl_agent.training.rollout import replay_fields
 
 
 def main() -> None:

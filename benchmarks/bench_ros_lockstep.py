@@ -80,7 +80,7 @@ class Target:
     """The client side of one server: the agent's own LockstepChannel in its namespace."""
 
     def __init__(self, context, namespace: str, label: str) -> None:
-        from pccl_agent.lockstep import LockstepChannel
+        from pccl_agent.transports.lockstep import LockstepChannel
 
         self.label = label
         self.channel = LockstepChannel(context, namespace)

@@ -1,6 +1,6 @@
 """Where a training run's time goes: the arm's step and reset, the agent's own work between
 two steps, and per epoch the updates, the epsilon handshake, evaluation and checkpoints,
-timed call by call inside a real ``pccl_agent.train`` run.
+timed call by call inside a real ``pccl_agent.apps.train`` run.
 
 The lockstep bench (bench_ros_lockstep.py) times stepping alone; inside training the same
 step cost more (docs/benchmarks.md, the protocol section), so this wraps the arm of the
@@ -87,10 +87,10 @@ class CallTimer:
 def main(argv: list[str]) -> int:
     if "-h" in argv or "--help" in argv:
         print(__doc__)
-        print("Every argument goes to pccl_agent.train unchanged; its options follow.\n")
-    from pccl_agent import ddpg, sac, td3
-    from pccl_agent.ros_interface import RosArm, RosEpsilonSource
-    from pccl_agent.trainer import ScheduleEpsilon, Trainer
+        print("Every argument goes to pccl_agent.apps.train unchanged; its options follow.\n")
+    from pccl_agent.algos import ddpg, sac, td3
+    from pccl_agent.training.trainer import ScheduleEpsilon, Trainer
+    from pccl_agent.transports.ros import RosArm, RosEpsilonSource
     from pccl_sim_bridge.inproc_arm import InProcessArm
 
     timer = CallTimer()
@@ -105,7 +105,7 @@ def main(argv: list[str]) -> int:
     timer.wrap_call(Trainer, "save", "checkpoint")
     timer.wrap_call(Trainer, "train_epoch", "epoch")
     atexit.register(timer.report)
-    from pccl_agent.train import main as train_main
+    from pccl_agent.apps.train import main as train_main
 
     return train_main(argv)
 

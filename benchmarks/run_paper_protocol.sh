@@ -14,10 +14,10 @@ for transport in inproc ros; do
   dir="runs/paper-dense-pccl-${transport}-s${seed}"
   if [ -f "$dir/summary.json" ]; then echo "$dir done"; continue; fi
   if [ -f "$dir/checkpoint.pt" ]; then
-    $py -m pccl_agent.train --resume "$dir" --no-progress >> "$dir.out" 2>&1
+    $py -m pccl_agent.apps.train --resume "$dir" --no-progress >> "$dir.out" 2>&1
   else
     mkdir -p runs
-    $py -m pccl_agent.train --transport "$transport" --seed "$seed" --run-dir "$dir" \
+    $py -m pccl_agent.apps.train --transport "$transport" --seed "$seed" --run-dir "$dir" \
       --no-progress > "$dir.out" 2>&1
   fi
   echo "$dir exit $?"

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from pccl_agent.ros_interface import AgentRosInterface
+from pccl_agent.transports.ros import AgentRosInterface
 from pccl_msgs_py.arm import ArmTimeoutError
 from pccl_msgs_py.contract import MAX_STEP_RAD, PAPER_INITIAL_POSE, POSITION_LIMITS
 from pccl_sim_bridge.simulator import clamp_setpoint

@@ -118,8 +118,8 @@ def small_trainer():
     with a tiny budget (2 epochs, 2 updates each, 2 evaluation goals), ``train_fields`` set
     on its TrainConfig (over those defaults)."""
     from pccl_agent.config import ExperimentConfig, TrainConfig
-    from pccl_agent.session import sim_config_for
-    from pccl_agent.trainer import ScheduleEpsilon, Trainer
+    from pccl_agent.training.session import sim_config_for
+    from pccl_agent.training.trainer import ScheduleEpsilon, Trainer
     from pccl_sim_bridge.inproc_arm import InProcessArm
 
     def build(run_dir: Path, **train_fields) -> Trainer:

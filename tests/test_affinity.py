@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from pccl_agent.affinity import lockstep_cpus, thread_affinity
 from pccl_agent.config import ExperimentConfig
-from pccl_agent.graph import NodeGraph
+from pccl_agent.transports.affinity import lockstep_cpus, thread_affinity
+from pccl_agent.transports.graph import NodeGraph
 
 pytestmark = pytest.mark.skipif(not hasattr(os, "sched_setaffinity"),
                                 reason="CPU affinity is Linux-only")

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import torch
 
-from pccl_agent.ddpg import DDPG, STAT_KEYS, DDPGConfig
-from pccl_agent.networks import Actor, Critic
-from pccl_agent.normalizer import RunningNormalizer
+from pccl_agent.algos.ddpg import DDPG, STAT_KEYS, DDPGConfig
+from pccl_agent.algos.networks import Actor, Critic
+from pccl_agent.algos.normalizer import RunningNormalizer
 
 OBS, ACT = 19, 6
 
@@ -84,7 +84,7 @@ def test_clip_target_q_bounds_the_bootstrapped_value_and_only_that(algorithm: st
     """With clip_target_q, Q'(s', a') enters the TD target at most target_q_max (the task's
     largest return), so an overestimating target critic cannot feed its excess back; below
     the bound, and with the clip off, the target is unchanged."""
-    from pccl_agent.ddpg import make_agent
+    from pccl_agent.algos.ddpg import make_agent
 
     rng = np.random.default_rng(3)
     b = {k: torch.from_numpy(v) for k, v in make_batch(rng, 64).items()}
@@ -359,7 +359,7 @@ def test_state_dict_round_trip_weights_only(normalize: bool) -> None:
 def test_policy_state_is_the_actor_and_acts_identically(algorithm: str,
                                                         normalize: bool) -> None:
     """What a run record keeps: a fraction of the agent, acting bit for bit as it does."""
-    from pccl_agent.ddpg import POLICY_STATE_KEYS, make_agent
+    from pccl_agent.algos.ddpg import POLICY_STATE_KEYS, make_agent
 
     cfg = DDPGConfig(hidden=(64, 32), normalize_inputs=normalize, algorithm=algorithm)
     rng = np.random.default_rng(0)
@@ -461,7 +461,7 @@ def test_cores_import_without_ros_or_mujoco() -> None:
     code = (
         "import sys\n"
         "for m in ('rclpy', 'mujoco', 'pccl_sim_bridge'): sys.modules[m] = None\n"
-        "import pccl_agent.ddpg, pccl_agent.replay_buffer, pccl_agent.networks, "
-        "pccl_agent.normalizer\n"
+        "import pccl_agent.algos.ddpg, pccl_agent.replay.buffer, pccl_agent.algos.networks, "
+        "pccl_agent.algos.normalizer\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)

@@ -41,7 +41,7 @@ def test_default_command_and_entrypoint_exist() -> None:
     entry = ROOT / "docker" / "entrypoint.sh"
     assert entry.exists() and entry.stat().st_mode & 0o111
     setup = (ROOT / "src/pccl_agent/setup.py").read_text()
-    assert "train = pccl_agent.train:main" in setup
+    assert "train = pccl_agent.apps.train:main" in setup
 
 
 def test_compose_parses_and_points_at_real_files() -> None:

@@ -17,9 +17,9 @@ import pytest
 import torch
 import yaml
 
-from pccl_agent import evaluate, train
-from pccl_agent.checkpoint import FORMAT, CheckpointError
-from pccl_agent.policy import PolicyError, load_policy
+from pccl_agent.apps import evaluate, train
+from pccl_agent.training.checkpoint import FORMAT, CheckpointError
+from pccl_agent.training.policy import PolicyError, load_policy
 
 EPISODES = 5
 
@@ -225,10 +225,10 @@ def test_with_sensor_noise_success_is_judged_on_the_true_pose() -> None:
     """The policy stops when it believes it is there; the verdict uses where it is."""
     from types import SimpleNamespace
 
-    from pccl_agent.evaluate import evaluate_policy
-    from pccl_agent.task import ReachTask, TaskConfig
+    from pccl_agent.apps.evaluate import evaluate_policy
+    from pccl_agent.task.goals import Goal
+    from pccl_agent.task.reach import ReachTask, TaskConfig
     from pccl_msgs_py.contract import PAPER_INITIAL_POSE
-    from pccl_sim_bridge.goal_sampler import Goal
     from pccl_sim_bridge.inproc_arm import InProcessArm
     from pccl_sim_bridge.kinematics import UR5eKinematics
     from pccl_sim_bridge.simulator import SimConfig
@@ -282,8 +282,8 @@ def test_failure_diagnosis_descent_tells_a_near_miss_from_an_unreachable_goal() 
     3 m from the base is not, coupled or free."""
     import importlib.util
 
-    from pccl_agent.task import ReachTask, TaskConfig
-    from pccl_sim_bridge.goal_sampler import GoalSampler
+    from pccl_agent.task.goals import GoalSampler
+    from pccl_agent.task.reach import ReachTask, TaskConfig
     from pccl_sim_bridge.kinematics import UR5eKinematics
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
@@ -307,7 +307,7 @@ def test_failure_diagnosis_counts_branch_crossings_and_wrist_lag() -> None:
     twice; a wrist on its coupled angle lags by 0, one 0.3 rad off by 0.3."""
     import importlib.util
 
-    from pccl_sim_bridge.goal_sampler import couple_wrist, on_first_branch
+    from pccl_agent.task.goals import couple_wrist, on_first_branch
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
     spec = importlib.util.spec_from_file_location("diagnose_failures", path)

@@ -17,10 +17,10 @@ import numpy as np
 import pytest
 import yaml
 
-from pccl_agent import experiments, recipes, report, run_records
-from pccl_agent.experiments import Grid, RunSpec, commands_for, is_complete, run_grid
-from pccl_agent.machine import cpu_model
-from pccl_agent.train import build_parser, resolve_config
+from pccl_agent.apps.train import build_parser, resolve_config
+from pccl_agent.research import experiments, recipes, report, run_records
+from pccl_agent.research.experiments import Grid, RunSpec, commands_for, is_complete, run_grid
+from pccl_agent.training.machine import cpu_model
 
 TINY = ("train.eval_goals=4", "train.checkpoint_every=1")
 
@@ -105,8 +105,8 @@ def test_commands_for_a_fresh_a_resumable_and_a_finished_run(tmp_path: Path) -> 
     spec = RunSpec("dense/pccl", "dense", "pccl", 0, 5, 5)
     run = tmp_path / "run"
     fresh = commands_for(spec, run)
-    assert [c[2] for c in fresh] == ["pccl_agent.train", "pccl_agent.evaluate",
-                                     "pccl_agent.evaluate"]
+    assert [c[2] for c in fresh] == ["pccl_agent.apps.train", "pccl_agent.apps.evaluate",
+                                     "pccl_agent.apps.evaluate"]
     assert "--resume" not in fresh[0]
     run.mkdir()
     (run / "checkpoint.pt").write_bytes(b"")
@@ -249,7 +249,7 @@ def test_unfinished_runs_are_listed_not_counted(tiny_grid, tmp_path: Path) -> No
 def test_render_writes_fig1_of_a_trained_run(tiny_grid, tmp_path: Path) -> None:
     root, grid, _ = tiny_grid
     out = tmp_path / "fig1.png"
-    proc = subprocess.run([sys.executable, "-m", "pccl_agent.render", "--checkpoint",
+    proc = subprocess.run([sys.executable, "-m", "pccl_agent.apps.render", "--checkpoint",
                            str(root / grid.name / "dense-pccl-s0"), "--out", str(out),
                            "--search", "2", "--size", "160x120"],
                           capture_output=True, text=True, timeout=120)
@@ -262,24 +262,24 @@ def test_render_writes_fig1_of_a_trained_run(tiny_grid, tmp_path: Path) -> None:
     assert np.std(image[..., :3]) > 0.05  # not a blank canvas
     # the figure keeps the command that made it, and the report prints it
     assert report.figure_command(out) == (
-        f"python -m pccl_agent.render --checkpoint {root / grid.name / 'dense-pccl-s0'} "
+        f"python -m pccl_agent.apps.render --checkpoint {root / grid.name / 'dense-pccl-s0'} "
         f"--out {out} --search 2 --size 160x120")
     # a run record (its exported policy, no training checkpoint) renders the same reach
     record_out = tmp_path / "fig1-record.png"
-    proc = subprocess.run([sys.executable, "-m", "pccl_agent.render", "--checkpoint",
+    proc = subprocess.run([sys.executable, "-m", "pccl_agent.apps.render", "--checkpoint",
                            str(root.parent / "records" / grid.name / "dense-pccl-s0"),
                            "--out", str(record_out), "--search", "2", "--size", "160x120"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split(": ", 1)[1] == (
-        subprocess.run([sys.executable, "-m", "pccl_agent.render", "--checkpoint",
+        subprocess.run([sys.executable, "-m", "pccl_agent.apps.render", "--checkpoint",
                         str(root / grid.name / "dense-pccl-s0"), "--out", str(out),
                         "--search", "2", "--size", "160x120"], capture_output=True,
                        text=True, timeout=120).stdout.split(": ", 1)[1])
 
 
 def test_render_frames_show_the_arm_and_the_goal() -> None:
-    from pccl_agent.render import Reach, frames_to_show, render_frames
+    from pccl_agent.apps.render import Reach, frames_to_show, render_frames
     from pccl_msgs_py.contract import PAPER_INITIAL_POSE
 
     assert frames_to_show(1) == [0]
@@ -297,7 +297,7 @@ def test_render_frames_show_the_arm_and_the_goal() -> None:
 
 
 def test_render_refuses_bad_arguments(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
-    from pccl_agent import render
+    from pccl_agent.apps import render
 
     assert render.main(["--checkpoint", str(tmp_path), "--size", "big"]) == 2
     assert "--size" in capsys.readouterr().err
@@ -426,14 +426,14 @@ def test_a_records_policy_gives_its_recorded_evaluations_again(tiny_grid,
     out = capsys.readouterr().out
     assert out.count("ok  ") == 2 * len(grid.specs) and "DIFF" not in out
     # the exported policy acts exactly as the training checkpoint's actor
-    from pccl_agent.policy import load_policy
+    from pccl_agent.training.policy import load_policy
 
     run, record = root / grid.name / "dense-pccl-s0", records / "dense-pccl-s0"
     full, exported = load_policy(run), load_policy(record)
     assert exported.checkpoint_path.name == "policy.pt" and exported.epoch == full.epoch
     obs = np.random.default_rng(0).uniform(-1, 1, (32, full.task.obs_dim))
     np.testing.assert_array_equal(full.agent.act(obs), exported.agent.act(obs))
-    from pccl_agent.checkpoint import load_checkpoint
+    from pccl_agent.training.checkpoint import load_checkpoint
 
     saved = load_checkpoint(run / "checkpoint.pt")["agent"]
     assert load_checkpoint(record / "policy.pt")["agent"]["seed"] == saved["seed"]
@@ -443,8 +443,8 @@ def test_a_records_policy_gives_its_recorded_evaluations_again(tiny_grid,
 
 @pytest.mark.slow
 def test_a_policy_is_exported_only_at_the_evaluated_epoch(tiny_grid, tmp_path: Path) -> None:
-    from pccl_agent.checkpoint import CheckpointError
-    from pccl_agent.policy import PolicyError, export_policy
+    from pccl_agent.training.checkpoint import CheckpointError
+    from pccl_agent.training.policy import PolicyError, export_policy
 
     root, grid, _ = tiny_grid
     run = root / grid.name / "dense-pccl-s0"

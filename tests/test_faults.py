@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from pccl_agent.checkpoint import load_checkpoint
+from pccl_agent.training.checkpoint import load_checkpoint
 from pccl_msgs_py import contract
 
 SIM = ("pccl_sim_bridge.sim_node", "--ros-args", "-p", "mode:=kinematic",
@@ -40,7 +40,7 @@ def wait_for_epochs(run_dir: Path, n: int, proc: subprocess.Popen, timeout_s: fl
 
 def start_train(run_dir: Path, epochs: int) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "pccl_agent.train", "--attach", "--epochs", str(epochs),
+        [sys.executable, "-m", "pccl_agent.apps.train", "--attach", "--epochs", str(epochs),
          "--e0", "0.4", "--em", "0.2", "--decay-epochs", "4", "--episodes-per-epoch", "3",
          "--eval-every", "100", "--eval-goals", "2", "--buffer-size", "20000", "--no-progress",
          "--run-dir", str(run_dir), "--set", "train.arm_timeout_s=2.0",
@@ -104,7 +104,8 @@ def test_curriculum_restart_republishes_and_no_epoch_uses_a_stale_epsilon(
 def test_trainer_sigkilled_mid_epoch_resumes_from_the_last_complete_checkpoint(
         tmp_path: Path) -> None:
     run_dir = tmp_path / "killed"
-    args = [sys.executable, "-m", "pccl_agent.train", "--transport", "inproc", "--epochs", "40",
+    args = [sys.executable, "-m", "pccl_agent.apps.train", "--transport", "inproc",
+            "--epochs", "40",
             "--episodes-per-epoch", "3", "--eval-every", "100", "--eval-goals", "2",
             "--buffer-size", "20000", "--no-progress", "--run-dir", str(run_dir),
             "--set", "train.checkpoint_every=2", "--set", "ddpg.hidden=[64,64]"]
@@ -118,7 +119,8 @@ def test_trainer_sigkilled_mid_epoch_resumes_from_the_last_complete_checkpoint(
             proc.kill()
     saved = load_checkpoint(run_dir / "checkpoint.pt")["epoch"]  # never half written
     assert saved % 2 == 0 and saved >= 4
-    again = subprocess.run([sys.executable, "-m", "pccl_agent.train", "--resume", str(run_dir),
+    again = subprocess.run([sys.executable, "-m", "pccl_agent.apps.train",
+                            "--resume", str(run_dir),
                             "--epochs", str(saved + 3), "--no-progress"],
                            capture_output=True, text=True, timeout=120)
     assert again.returncode == 0, again.stderr[-2000:]
@@ -132,7 +134,7 @@ def test_sigterm_stops_training_and_the_nodes_it_started(ros_domain: int,
     """`kill <train>` must not leave its sim and curriculum nodes answering on the domain."""
     run_dir = tmp_path / "run"
     train = subprocess.Popen(
-        [sys.executable, "-m", "pccl_agent.train", "--epochs", "200", "--e0", "0.4", "--em",
+        [sys.executable, "-m", "pccl_agent.apps.train", "--epochs", "200", "--e0", "0.4", "--em",
          "0.2", "--decay-epochs", "4", "--episodes-per-epoch", "2", "--eval-every", "1000",
          "--buffer-size", "20000", "--no-progress", "--run-dir", str(run_dir),
          "--set", "train.checkpoint_every=1"],
@@ -165,7 +167,7 @@ def test_started_processes_can_be_interrupted_however_the_suite_was_launched() -
 
 
 def test_an_interrupt_during_a_checkpoint_write_waits_for_the_write(tmp_path: Path) -> None:
-    from pccl_agent.checkpoint import interrupts_deferred, save_checkpoint
+    from pccl_agent.training.checkpoint import interrupts_deferred, save_checkpoint
 
     written = False
     with pytest.raises(KeyboardInterrupt), interrupts_deferred():

@@ -8,8 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from pccl_msgs_py.contract import PAPER_INITIAL_POSE, POSITION_LIMITS
-from pccl_sim_bridge.goal_sampler import (
+from pccl_agent.task.goals import (
     DEFAULT_SAMPLING_LOWER,
     DEFAULT_SAMPLING_UPPER,
     GoalSampler,
@@ -18,6 +17,7 @@ from pccl_sim_bridge.goal_sampler import (
     on_first_branch,
     paper_wrist_1,
 )
+from pccl_msgs_py.contract import PAPER_INITIAL_POSE, POSITION_LIMITS
 from pccl_sim_bridge.kinematics import HEIGHT_CHECK_FRAMES, UR5eKinematics
 
 PI = math.pi

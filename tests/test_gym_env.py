@@ -12,9 +12,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from pccl_agent.config import ExperimentConfig
-from pccl_agent.gym_env import ENV_ID, PcclReachEnv
+from pccl_agent.envs.gym_env import ENV_ID, PcclReachEnv
+from pccl_agent.task.goals import Goal
 from pccl_msgs_py.contract import PAPER_INITIAL_POSE
-from pccl_sim_bridge.goal_sampler import Goal
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
 
@@ -46,7 +46,7 @@ def test_gymnasium_make_registers_and_passes_check_env() -> None:
     checked(env, allowed=("different from the unwrapped",))
     env.close()
     # The module:id form needs no import of ours first.
-    env = gymnasium.make(f"pccl_agent.gym_env:{ENV_ID}", encoding="quat")
+    env = gymnasium.make(f"pccl_agent.envs.gym_env:{ENV_ID}", encoding="quat")
     assert env.unwrapped.task.config.encoding == "quat"
     env.close()
 

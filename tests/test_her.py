@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pccl_agent.her import ReplayConfig, relabel
-from pccl_agent.replay_buffer import ReplayBuffer
-from pccl_agent.rollout import replay_fields
-from pccl_agent.task import ReachTask, TaskConfig
+from pccl_agent.replay.buffer import ReplayBuffer
+from pccl_agent.replay.her import ReplayConfig, relabel
+from pccl_agent.task.reach import ReachTask, TaskConfig
+from pccl_agent.training.rollout import replay_fields
 
 ALWAYS = 10**12  # her_k so large that every sampled transition is relabelled
 
@@ -102,7 +102,7 @@ def test_invalid_replay_config_names_the_field() -> None:
 # -- epsilon relabelling -------------------------------------------------------------------
 def near_miss_batch(n: int, rng: np.random.Generator) -> tuple[dict, ReachTask]:
     """Transitions whose achieved pose is 0-40 cm / 0-0.4 rad from the goal, at eps 0.05."""
-    from pccl_agent.rotations import rpy_to_quat
+    from pccl_agent.task.rotations import rpy_to_quat
 
     task = ReachTask(TaskConfig())
     desired = np.tile([0.4, 0.1, 0.3, 0.0, 0.0, 0.0, 1.0], (n, 1))
@@ -118,7 +118,7 @@ def near_miss_batch(n: int, rng: np.random.Generator) -> tuple[dict, ReachTask]:
 
 
 def test_tightest_epsilon_makes_near_poses_successes_at_their_own_precision() -> None:
-    from pccl_agent.her import relabel_epsilon
+    from pccl_agent.replay.her import relabel_epsilon
 
     rng = np.random.default_rng(1)
     batch, task = near_miss_batch(2000, rng)
@@ -142,7 +142,7 @@ def test_tightest_epsilon_makes_near_poses_successes_at_their_own_precision() ->
 
 
 def test_loguniform_epsilon_recomputes_reward_and_done() -> None:
-    from pccl_agent.her import relabel_epsilon
+    from pccl_agent.replay.her import relabel_epsilon
 
     rng = np.random.default_rng(3)
     batch, task = near_miss_batch(4000, rng)
@@ -162,7 +162,7 @@ def test_loguniform_epsilon_recomputes_reward_and_done() -> None:
 
 
 def test_no_epsilon_relabelling_leaves_the_batch_alone() -> None:
-    from pccl_agent.her import relabel_epsilon
+    from pccl_agent.replay.her import relabel_epsilon
 
     batch, task = near_miss_batch(100, np.random.default_rng(5))
     before = {k: v.copy() for k, v in batch.items()}

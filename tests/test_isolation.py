@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import next_domain_id
 
-from pccl_agent.ros_interface import AgentRosInterface
+from pccl_agent.transports.ros import AgentRosInterface
 from pccl_msgs_py.contract import JOINT_STATES_TOPIC, PAPER_INITIAL_POSE
 
 SIM = ("pccl_sim_bridge.sim_node", "--ros-args", "-p", "mode:=kinematic",

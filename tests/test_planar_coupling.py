@@ -17,10 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pccl_agent.config import ConfigError, ExperimentConfig
-from pccl_agent.gym_env import PcclReachEnv
-from pccl_agent.task import ReachTask, TaskConfig
-from pccl_msgs_py.contract import MAX_STEP_RAD, PAPER_INITIAL_POSE, POSITION_LIMITS
-from pccl_sim_bridge.goal_sampler import (
+from pccl_agent.envs.gym_env import PcclReachEnv
+from pccl_agent.task.goals import (
     DEFAULT_SAMPLING_LOWER,
     DEFAULT_SAMPLING_UPPER,
     GoalSampler,
@@ -31,6 +29,8 @@ from pccl_sim_bridge.goal_sampler import (
     paper_wrist_1,
     planar_wrist_1,
 )
+from pccl_agent.task.reach import ReachTask, TaskConfig
+from pccl_msgs_py.contract import MAX_STEP_RAD, PAPER_INITIAL_POSE, POSITION_LIMITS
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
 PI = math.pi
@@ -171,7 +171,7 @@ def test_the_gym_env_carries_the_rule() -> None:
 # -- serve: goals a planar-coupled arm cannot reach are refused before the arm moves -------
 def test_the_planar_arm_keeps_the_tool_axis_horizontal() -> None:
     """What the validator's tool-axis rule rests on, over goals from the planar sampler."""
-    from pccl_agent.goal_validation import tool_axis_tilt
+    from pccl_agent.task.validation import tool_axis_tilt
 
     sampler = GoalSampler(GoalSamplerConfig(wrist_coupling_rule="planar"), seed=7)
     tilts = [tool_axis_tilt(sampler.sample().quat_xyzw) for _ in range(200)]
@@ -185,7 +185,7 @@ def test_the_planar_arm_keeps_the_tool_axis_horizontal() -> None:
 def test_a_tilted_goal_is_refused_with_the_reason_and_a_level_one_accepted() -> None:
     import pinocchio as pin
 
-    from pccl_agent.goal_validation import GoalValidator, WorkspaceConfig, tool_axis_tilt
+    from pccl_agent.task.validation import GoalValidator, WorkspaceConfig, tool_axis_tilt
 
     goal = GoalSampler(GoalSamplerConfig(wrist_coupling_rule="planar"), seed=3).sample()
     validator = GoalValidator(WorkspaceConfig(max_tool_axis_tilt=0.02))
@@ -209,14 +209,14 @@ def test_a_tilted_goal_is_refused_with_the_reason_and_a_level_one_accepted() -> 
 
 @pytest.mark.parametrize("bad", [-0.1, float("nan")])
 def test_an_invalid_tilt_bound_is_refused(bad: float) -> None:
-    from pccl_agent.goal_validation import WorkspaceConfig
+    from pccl_agent.task.validation import WorkspaceConfig
 
     with pytest.raises(ValueError, match="max_tool_axis_tilt"):
         WorkspaceConfig(max_tool_axis_tilt=bad).validate()
 
 
 def test_serve_bounds_the_tilt_by_epsilon_only_for_a_planar_policy() -> None:
-    from pccl_agent import serve
+    from pccl_agent.apps import serve
 
     args = serve.build_parser().parse_args(["--checkpoint", "x", "--epsilon", "0.03"])
     planar = ExperimentConfig()

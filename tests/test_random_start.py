@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pccl_agent.config import TrainConfig
-from pccl_agent.rollout import move_to_joints
+from pccl_agent.training.rollout import move_to_joints
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import PAPER_INITIAL_POSE, POSITION_LIMITS
 from pccl_sim_bridge.inproc_arm import InProcessArm
@@ -96,7 +96,7 @@ def test_fraction_zero_keeps_the_papers_start_and_draws_nothing(tmp_path: Path,
 
 def test_evaluation_always_starts_at_the_initial_pose(tmp_path: Path, monkeypatch,
                                                       small_trainer) -> None:
-    import pccl_agent.rollout as rollout
+    import pccl_agent.training.rollout as rollout
 
     trainer = small_trainer(tmp_path, random_start_fraction=1.0)
     moves: list[np.ndarray] = []

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from pccl_agent.replay_buffer import ReplayBuffer
+from pccl_agent.replay.buffer import ReplayBuffer
 
 FIELDS = {"obs": (3,), "action": (2,), "reward": (), "next_obs": (3,), "done": ()}
 

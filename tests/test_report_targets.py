@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from pccl_agent.report import _precision_targets
-from pccl_agent.run_stats import mean_std
+from pccl_agent.research.report import _precision_targets
+from pccl_agent.research.run_stats import mean_std
 
 
 def cell(rates: list[float], wall_s: float = 800.0, epochs: int = 1500) -> dict:
@@ -42,7 +42,7 @@ def paper_cell(success: list[float], steps: float, em: float = 0.02) -> dict:
 
 
 def test_the_papers_claims_are_checked_per_reward_from_the_cells() -> None:
-    from pccl_agent.report import paper_claims
+    from pccl_agent.research.report import paper_claims
 
     cells = {"dense/ddpg": paper_cell([0.98, 0.97], 800.0),
              "dense/pccl": paper_cell([0.99, 0.98, 0.97], 600.0),  # mean 0.98: met

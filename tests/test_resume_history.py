@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pccl_agent.checkpoint import load_checkpoint
-from pccl_agent.machine import source_commit
-from pccl_agent.report import describe_resumes, headline, runs_table
+from pccl_agent.research.report import describe_resumes, headline, runs_table
+from pccl_agent.training.checkpoint import load_checkpoint
+from pccl_agent.training.machine import source_commit
 
 
 def test_an_unbroken_run_has_an_empty_history(tmp_path: Path, small_trainer) -> None:

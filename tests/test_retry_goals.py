@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pccl_agent.config import TrainConfig
-from pccl_agent.trainer import RETRY_CAPACITY
+from pccl_agent.training.trainer import RETRY_CAPACITY
 
 
 def same_goal(a, b) -> bool:

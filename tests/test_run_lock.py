@@ -1,4 +1,4 @@
-"""One train process per run folder (``pccl_agent.run_lock``)."""
+"""One train process per run folder (``pccl_agent.training.run_lock``)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ from pathlib import Path
 
 import pytest
 
-from pccl_agent.run_lock import LOCK_NAME, RunFolderBusyError, RunFolderLock
+from pccl_agent.training.run_lock import LOCK_NAME, RunFolderBusyError, RunFolderLock
 
 HOLD_LOCK = textwrap.dedent("""
     import sys, time
-    from pccl_agent.run_lock import RunFolderLock
+    from pccl_agent.training.run_lock import RunFolderLock
     with RunFolderLock(sys.argv[1]):
         print("held", flush=True)
         time.sleep(60)
@@ -63,11 +63,12 @@ def test_train_refuses_a_run_folder_in_use_and_touches_nothing(tmp_path: Path) -
     child = hold_in_child(run_dir)
     try:
         proc = subprocess.run(
-            [sys.executable, "-m", "pccl_agent.train", "--transport", "inproc", "--epochs", "1",
+            [sys.executable, "-m", "pccl_agent.apps.train", "--transport", "inproc",
+             "--epochs", "1",
              "--no-progress", "--run-dir", str(run_dir)],
             capture_output=True, text=True, timeout=120)
         resumed = subprocess.run(
-            [sys.executable, "-m", "pccl_agent.train", "--resume", str(run_dir)],
+            [sys.executable, "-m", "pccl_agent.apps.train", "--resume", str(run_dir)],
             capture_output=True, text=True, timeout=120)
     finally:
         child.kill()

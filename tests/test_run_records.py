@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from pccl_agent import run_records
-from pccl_agent.run_records import (
+from pccl_agent.research import run_records
+from pccl_agent.research.run_records import (
     is_complete,
     is_record,
     read_metrics_text,
@@ -144,7 +144,7 @@ def test_a_checkpoint_that_cannot_be_exported_leaves_a_record_without_a_policy(
 
 def test_a_run_held_by_a_train_process_is_not_recorded(tmp_path: Path,
                                                        capsys: pytest.CaptureFixture) -> None:
-    from pccl_agent.run_lock import RunFolderLock
+    from pccl_agent.training.run_lock import RunFolderLock
 
     run = make_run(tmp_path / "runs" / "paper" / "dense-pccl-s0")
     with RunFolderLock(run):  # e.g. a train --resume extending the run

@@ -1,4 +1,4 @@
-"""The per-run table (``python -m pccl_agent.run_stats``) read from committed run records:
+"""The per-run table (``python -m pccl_agent.research.run_stats``) read from committed run records:
 the numbers docs/benchmarks.md reports for paper-grid seed 7, dense."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from pccl_agent.run_stats import _load_run as load_run
-from pccl_agent.run_stats import main, run_table
+from pccl_agent.research.run_stats import _load_run as load_run
+from pccl_agent.research.run_stats import main, run_table
 
 RECORDS = Path(__file__).resolve().parents[1] / "docs" / "results" / "runs"
 SEED7 = [RECORDS / "paper" / name for name in ("dense-ddpg-s7", "dense-pccl-s7")]

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from pccl_agent.ddpg import DDPG, DDPGConfig, make_agent
-from pccl_agent.sac import SAC
+from pccl_agent.algos.ddpg import DDPG, DDPGConfig, make_agent
+from pccl_agent.algos.sac import SAC
 
 OBS, ACT = 19, 6
 

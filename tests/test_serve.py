@@ -1,6 +1,6 @@
 """serve: a tiny trained policy reaching goals from pccl/goal, over DDS, against the sim.
 
-The ROS tests start ``python -m pccl_agent.serve`` (``--arm sim``: it starts its own
+The ROS tests start ``python -m pccl_agent.apps.serve`` (``--arm sim``: it starts its own
 sim_node; ``--arm attach``: the test starts one) on the test's ROS domain and talk to it
 from an rclpy client in this process (own Context, EventsExecutor spun from this thread).
 The client also listens to ``pccl/joint_increment`` and ``joint_states``, so it sees every
@@ -27,12 +27,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pccl_agent import serve, train
-from pccl_agent.policy import TrainedPolicy, load_policy
-from pccl_agent.reacher import BUDGET_EXHAUSTED, PREEMPTED, REACHED, Reacher
-from pccl_agent.rollout import run_episode
+from pccl_agent.apps import serve, train
+from pccl_agent.serving.reacher import BUDGET_EXHAUSTED, PREEMPTED, REACHED, Reacher
+from pccl_agent.task.goals import Goal, GoalSampler
+from pccl_agent.training.policy import TrainedPolicy, load_policy
+from pccl_agent.training.rollout import run_episode
 from pccl_msgs_py.contract import PAPER_INITIAL_POSE
-from pccl_sim_bridge.goal_sampler import Goal, GoalSampler
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "push_and_grasp_client.py"
@@ -387,7 +387,7 @@ def test_serve_with_its_own_sim_queues_rejects_and_serves_the_example(
         tmp_path: Path) -> None:
     ns = private_namespace(ros_domain)
     proc = node_processes.start(
-        "pccl_agent.serve", "--checkpoint", str(run_dir), "--arm", "sim", "--arm-mode",
+        "pccl_agent.apps.serve", "--checkpoint", str(run_dir), "--arm", "sim", "--arm-mode",
         "kinematic", "--max-steps", str(MAX_STEPS), "--epsilon", TINY_EPSILON,
         "--queue-size", "2", "--log-dir", str(tmp_path), "--namespace", ns)
     client = ServeClient([proc], ns)
@@ -463,7 +463,7 @@ def test_serve_attached_to_a_running_arm_preempts(run_dir: Path, policy: Trained
     sim = node_processes.start("pccl_sim_bridge.sim_node", "--namespace", ns, "--ros-args",
                                "-p", "mode:=kinematic")
     proc = node_processes.start(
-        "pccl_agent.serve", "--checkpoint", str(run_dir), "--arm", "attach",
+        "pccl_agent.apps.serve", "--checkpoint", str(run_dir), "--arm", "attach",
         "--goal-policy", "preempt", "--max-steps", str(MAX_STEPS), "--epsilon", TINY_EPSILON,
         "--arm-timeout", str(ARM_TIMEOUT_S),
         "--ros-args", "-r", f"__ns:={ns}")  # as serve.launch.py passes the namespace
@@ -524,7 +524,7 @@ def test_serve_attached_to_a_running_arm_preempts(run_dir: Path, policy: Trained
 @pytest.mark.ros
 def test_serve_without_an_arm_exits_3(run_dir: Path, ros_domain: int, node_processes) -> None:
     proc = node_processes.start(
-        "pccl_agent.serve", "--checkpoint", str(run_dir), "--arm", "attach",
+        "pccl_agent.apps.serve", "--checkpoint", str(run_dir), "--arm", "attach",
         "--discovery-timeout", "1", "--namespace", private_namespace(ros_domain))
     try:
         _, err = proc.communicate(timeout=60)

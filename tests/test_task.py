@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pccl_agent.rotations import geodesic_angle, quat_to_rpy, rpy_to_quat
-from pccl_agent.task import ReachTask, TaskConfig
+from pccl_agent.task.goals import paper_wrist_1
+from pccl_agent.task.reach import ReachTask, TaskConfig
+from pccl_agent.task.rotations import geodesic_angle, quat_to_rpy, rpy_to_quat
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import MAX_STEP_RAD, PAPER_INITIAL_POSE
-from pccl_sim_bridge.goal_sampler import paper_wrist_1
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
 IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
@@ -216,7 +216,7 @@ def test_invalid_task_config_names_the_field() -> None:
 
 @pytest.mark.parametrize("encoding", ["rpy", "quat"])
 def test_goal_error_features_are_the_error_in_units_of_epsilon(encoding: str) -> None:
-    from pccl_agent.rotations import rpy_to_quat
+    from pccl_agent.task.rotations import rpy_to_quat
 
     task = ReachTask(TaskConfig(encoding=encoding, goal_error_features=True))
     plain = ReachTask(TaskConfig(encoding=encoding))
@@ -255,7 +255,7 @@ def test_goal_error_features_are_the_error_in_units_of_epsilon(encoding: str) ->
 def test_per_step_observation_equals_the_batch_observation(encoding: str, units: str) -> None:
     """Rollouts build one observation at a time in plain floats; replay rebuilds them in
     batches with ufuncs: the two must agree, also at the goal and half a turn away."""
-    from pccl_agent.rotations import rpy_to_quat
+    from pccl_agent.task.rotations import rpy_to_quat
 
     task = ReachTask(TaskConfig(encoding=encoding, goal_error_features=True,
                                 goal_error_units=units))

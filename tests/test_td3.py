@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from pccl_agent.ddpg import DDPG, DDPGConfig, make_agent
-from pccl_agent.td3 import TD3
+from pccl_agent.algos.ddpg import DDPG, DDPGConfig, make_agent
+from pccl_agent.algos.td3 import TD3
 
 OBS, ACT = 19, 6
 

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from pccl_agent import train
-from pccl_agent.checkpoint import load_checkpoint
-from pccl_agent.machine import source_commit
+from pccl_agent.apps import train
+from pccl_agent.training.checkpoint import load_checkpoint
+from pccl_agent.training.machine import source_commit
 from pccl_curriculum.schedules import ScheduleConfig, epsilon_at
 
 TINY = ["--epochs", "3", "--eval-every", "3", "--eval-goals", "3", "--buffer-size", "20000",
@@ -23,7 +23,7 @@ LOOSE = ["--e0", "0.4", "--em", "0.2", "--decay-epochs", "2"]
 
 
 def run_train(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pccl_agent.train", *args],
+    return subprocess.run([sys.executable, "-m", "pccl_agent.apps.train", *args],
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -237,7 +237,7 @@ def test_goal_distance_step_scaling_trains_and_its_replay_holds_the_scaled_steps
         tmp_path: Path) -> None:
     """Each stored transition's joint change is step_scale(tool, goal) * action: the
     scaling happens on the agent's side, so the arm (sim or driver) just sees increments."""
-    from pccl_agent.task import ReachTask, TaskConfig
+    from pccl_agent.task.reach import ReachTask, TaskConfig
     from pccl_msgs_py.contract import POSITION_LIMITS
 
     run_dir = tmp_path / "scaled"
@@ -291,8 +291,8 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
         [arg for item in preset_set_items("precise") for arg in ("--set", item)]))
     assert via_set.to_dict() == precise.to_dict()
     from pccl_agent.config import PRESET_EPOCHS
-    from pccl_agent.experiments import RESUME_SETS, RunSpec
-    from pccl_agent.recipes import ABLATIONS, RECIPE_ROWS
+    from pccl_agent.research.experiments import RESUME_SETS, RunSpec
+    from pccl_agent.research.recipes import ABLATIONS, RECIPE_ROWS
 
     for preset, rows in RECIPE_ROWS.items():
         for reward, row in rows.items():

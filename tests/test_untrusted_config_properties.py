@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pccl_agent.config import ConfigError, ExperimentConfig, apply_overrides
-from pccl_agent.goal_validation import GoalValidator
+from pccl_agent.task.validation import GoalValidator
 
 SECTIONS = ["train", "task", "ddpg", "curriculum", "goals", "replay", "bogus"]
 FIELDS = ["epochs", "seed", "reward", "gamma", "tau", "e0", "em", "alpha", "decay_epochs",

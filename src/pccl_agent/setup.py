@@ -27,8 +27,8 @@ setup(
     ),
     license="BSD-3-Clause",
     entry_points={"console_scripts": [
-        "train = pccl_agent.train:main",
-        "evaluate = pccl_agent.evaluate:main",
-        "serve = pccl_agent.serve:main",
+        "train = pccl_agent.apps.train:main",
+        "evaluate = pccl_agent.apps.evaluate:main",
+        "serve = pccl_agent.apps.serve:main",
     ]},
 )

@@ -16,11 +16,11 @@ from typing import Any
 
 import yaml
 
-from pccl_agent.ddpg import DDPGConfig
-from pccl_agent.her import ReplayConfig
-from pccl_agent.task import TaskConfig
+from pccl_agent.algos.ddpg import DDPGConfig
+from pccl_agent.replay.her import ReplayConfig
+from pccl_agent.task.goals import GoalSamplerConfig
+from pccl_agent.task.reach import TaskConfig
 from pccl_curriculum.schedules import ScheduleConfig
-from pccl_sim_bridge.goal_sampler import GoalSamplerConfig
 
 TRANSPORTS = ("ros", "inproc")
 ARM_MODES = ("kinematic", "dynamic")
@@ -172,12 +172,13 @@ class TrainConfig:
     Evaluation goals are never retried. 0 = the paper's fresh goals."""
     lockstep_busy_poll_s: float = 0.002
     """ros transport: how long the agent polls for the arm's answer to a step before it
-    blocks (pccl_agent.lockstep). A sim_node answers within ~0.3-0.5 ms here, and a blocked
+    blocks (pccl_agent.transports.lockstep).
+    A sim_node answers within ~0.3-0.5 ms here, and a blocked
     wait costs a wake-up and a cold core; a real arm's step takes a control period, so the
     poll costs at most this much CPU per step. 0 = always block."""
     pin_cpus: bool = False
     """ros transport, Linux: sim_node and curriculum_node on the last CPU this process may
-    use, the agent's rollouts on the first, its updates on all (pccl_agent.affinity).
+    use, the agent's rollouts on the first, its updates on all (pccl_agent.transports.affinity).
     Measured on a 2-vCPU VM: one A/B pair 31 % faster, three later interleaved pairs no
     difference (docs/benchmarks.md); off by default: on a shared machine it fights the
     scheduler for other work."""

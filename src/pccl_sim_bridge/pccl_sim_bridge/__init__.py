@@ -1,7 +1,7 @@
-"""The arm side of PCCL: the UR5e description, Pinocchio FK, the goal sampler, the MuJoCo
-simulator and the ROS nodes over them.
+"""The arm side of PCCL: the UR5e description, Pinocchio FK, the MuJoCo simulator, the
+real-arm bridge and the ROS nodes over them.
 
-Import discipline: ``kinematics`` and ``goal_sampler`` need Pinocchio but not MuJoCo (the
-agent uses them); ``simulator`` needs MuJoCo; ``*_node`` modules are the only ones that
-import rclpy.
+Import discipline: ``kinematics`` and ``sim_config`` need no MuJoCo (the agent uses them);
+``simulator``, ``inproc_arm`` and ``render`` need MuJoCo; ``*_node`` modules are the only ones
+that import rclpy.
 """

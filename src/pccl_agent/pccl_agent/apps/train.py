@@ -20,7 +20,6 @@ from typing import Any
 
 import yaml
 
-from pccl_agent.checkpoint import CheckpointError
 from pccl_agent.config import (
     CURRICULUM_ALIASES,
     PRESETS,
@@ -31,11 +30,12 @@ from pccl_agent.config import (
     paper_defaults_for,
     preset_overrides,
 )
-from pccl_agent.run_lock import RunFolderBusyError, RunFolderLock
+from pccl_agent.training.checkpoint import CheckpointError
+from pccl_agent.training.run_lock import RunFolderBusyError, RunFolderLock
 from pccl_curriculum.schedules import KINDS
 from pccl_msgs_py.arm import ArmTimeoutError
 
-logger = logging.getLogger("pccl_agent.train")
+logger = logging.getLogger("pccl_agent.apps.train")
 
 EXIT_CONFIG, EXIT_SILENT, EXIT_NODE_DIED = 2, 3, 4
 EXIT_INTERRUPTED = 130
@@ -192,7 +192,7 @@ def _train(config: ExperimentConfig, run_dir: Path, resume: bool, ros_args: list
     """Run the session in ``run_dir`` (locked by the caller); returns the exit code."""
     (run_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
 
-    from pccl_agent.session import TrainingSession  # heavy imports after argument checks
+    from pccl_agent.training.session import TrainingSession  # heavy imports after argument checks
 
     # Python dies on SIGTERM without unwinding, which would orphan the sim and curriculum
     # nodes this process started (still answering on the domain): make it an interrupt so

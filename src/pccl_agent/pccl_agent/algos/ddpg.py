@@ -36,8 +36,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from pccl_agent.networks import Actor, Critic
-from pccl_agent.normalizer import RunningNormalizer
+from pccl_agent.algos.networks import Actor, Critic
+from pccl_agent.algos.normalizer import RunningNormalizer
 
 logger = logging.getLogger(__name__)
 
@@ -82,8 +82,8 @@ class DDPGConfig:
     several runs share the cores."""
     algorithm: str = "ddpg"
     """'ddpg' (the paper), 'td3' (Fujimoto et al. 2018: DDPG plus clipped double Q, target
-    policy smoothing and delayed actor updates; ``pccl_agent.td3``) or 'sac' (soft
-    actor-critic with a learned temperature; ``pccl_agent.sac``; explores by sampling its
+    policy smoothing and delayed actor updates; ``pccl_agent.algos.td3``) or 'sac' (soft
+    actor-critic with a learned temperature; ``pccl_agent.algos.sac``; explores by sampling its
     own policy, so action_noise and random_action_prob are unused)."""
     target_noise: float = 0.2
     """TD3: std of the Gaussian noise on the target policy's action."""
@@ -464,11 +464,11 @@ def make_agent(obs_dim: int, act_dim: int, config: DDPGConfig | None = None,
     """The agent ``config.algorithm`` names: DDPG, or TD3 or SAC (DDPG subclasses)."""
     config = config or DDPGConfig()
     if config.algorithm == "td3":
-        from pccl_agent.td3 import TD3
+        from pccl_agent.algos.td3 import TD3
 
         return TD3(obs_dim, act_dim, config, seed)
     if config.algorithm == "sac":
-        from pccl_agent.sac import SAC
+        from pccl_agent.algos.sac import SAC
 
         return SAC(obs_dim, act_dim, config, seed)
     return DDPG(obs_dim, act_dim, config, seed)

@@ -8,7 +8,7 @@ A run with no folder there is read from its committed record (``run_records``,
 rebuilds the report the repository shows. Only what the runs measured goes in: a run
 without its final evaluations is listed as unfinished and left out of the tables.
 
-Usage: python -m pccl_agent.report [--root runs/experiments] [--records docs/results/runs]
+Usage: python -m pccl_agent.research.report [--root runs/experiments] [--records docs/results/runs]
                                    [--out docs/results]
 """
 
@@ -22,9 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pccl_agent.machine import machine_facts
-from pccl_agent.run_records import DEFAULT_RECORDS
-from pccl_agent.run_stats import (
+from pccl_agent.research.run_records import DEFAULT_RECORDS
+from pccl_agent.research.run_stats import (
     LADDER,
     REACH_THRESHOLDS,
     Run,
@@ -33,6 +32,7 @@ from pccl_agent.run_stats import (
     learning_curves,
     load_runs,
 )
+from pccl_agent.training.machine import machine_facts
 
 PAPER_TABLE_II_S = {("dense", "ddpg"): 22 * 3600 + 29 * 60 + 6, ("sparse", "ddpg"): 52.5 * 3600,
                     ("dense", "pccl"): 18 * 3600 + 1 * 60 + 33,
@@ -229,8 +229,8 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
 def grid_recipe(name: str) -> tuple[str | None, bool]:
     """The recipe a paper grid's name says it trained (None for a name ``paper_grid`` does
     not write), and whether that is an earlier revision of the recipe than the code's."""
-    from pccl_agent.experiments import parse_paper_grid_name
-    from pccl_agent.recipes import RECIPE_REVISIONS
+    from pccl_agent.research.experiments import parse_paper_grid_name
+    from pccl_agent.research.recipes import RECIPE_REVISIONS
 
     parsed = parse_paper_grid_name(name)
     if parsed is None:
@@ -458,7 +458,7 @@ def _precision_targets(cells: dict[str, dict], rewards: dict[str, str]) -> list[
 
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
     from pccl_agent.config import PRESET_EPOCHS
-    from pccl_agent.recipes import ABLATIONS, RECIPE_ROWS
+    from pccl_agent.research.recipes import ABLATIONS, RECIPE_ROWS
 
     groups: dict[str, list[Run]] = {}
     for r in runs:
@@ -513,7 +513,7 @@ DIFFERENCES = """## Where we differ from the paper, and the choices it leaves op
 - **Orientation distance**: the geodesic angle between the two orientations (rad); the paper
   says only "Euler angles". `task.orientation_distance=euler` gives the wrapped RPY norm.
 - **Goal sampling**: uniform joint angles in `goals.sampling_lower/upper` (the defaults in
-  `pccl_sim_bridge.goal_sampler`), wrist_1 coupled as in the paper's action equation, poses
+  `pccl_agent.task.goals`), wrist_1 coupled as in the paper's action equation, poses
   whose forearm, wrists or tool come within 5 cm of the table refused.
 - **Exploration**: a uniform random action with probability 0.3, otherwise the policy plus
   N(0, 0.1) (Table I names "epsilon-greedy" without values).
@@ -527,7 +527,7 @@ DIFFERENCES = """## Where we differ from the paper, and the choices it leaves op
 def _grid_order(path: Path) -> tuple[int, int, int, str]:
     """Paper grids first, the longest first (the full one before shortened ones), a recipe's
     latest revision before its earlier ones, then the ablations."""
-    from pccl_agent.experiments import parse_paper_grid_name
+    from pccl_agent.research.experiments import parse_paper_grid_name
 
     parsed = parse_paper_grid_name(path.name)
     if parsed is None:
@@ -538,7 +538,7 @@ def _grid_order(path: Path) -> tuple[int, int, int, str]:
 
 def _report_command(root: Path, records: Path | None, out: Path) -> str:
     where = f" --records {records}" if records is not None else " --records ''"
-    return f"python -m pccl_agent.report --root {root}{where} --out {out}"
+    return f"python -m pccl_agent.research.report --root {root}{where} --out {out}"
 
 
 FIGURE_COMMAND_KEY = "Comment"
@@ -569,7 +569,7 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
     lines = ["# Results: reproducing PCCL (Fig. 3, Tables II and III) and going beyond", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
              f"`{_report_command(root, records, out)}` from the run folders that "
-             "`python -m pccl_agent.experiments` wrote"
+             "`python -m pccl_agent.research.experiments` wrote"
              + (f" and, for runs without one here, their committed records in `{records}`"
                 if records is not None else "") +
              ". Every number below is read from those runs; nothing is typed in by hand "
@@ -580,7 +580,8 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
              + ". The machine each run trained on is in its grid's runs table.", ""]
     if records is not None:
         lines += ["Each recorded run's final policy is committed with its record "
-                  f"(`{records}/<grid>/<run>/policy.pt`): `python -m pccl_agent.run_records "
+                  f"(`{records}/<grid>/<run>/policy.pt`): "
+                  "`python -m pccl_agent.research.run_records "
                   f"--verify {records}/<grid>/<run>` evaluates it again with the recorded "
                   "settings and says whether every success count below comes out the same.",
                   ""]
@@ -616,7 +617,7 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
             lines += [f"![Fig. 1]({figure.name})", ""]
             if command := figure_command(figure):
                 lines += [f"`{figure.name}`: `{command}`", ""]
-        lines += ["Made by `python -m pccl_agent.render --checkpoint <run folder or record> "
+        lines += ["Made by `python -m pccl_agent.apps.render --checkpoint <run folder or record> "
                   f"--out {out}/fig1.png` (or another `fig1*.png`; MuJoCo offscreen, EGL): the "
                   "initial pose, two intermediate steps and the final step of the greedy "
                   "policy; each caption names the run, the goal and the final error. A "
@@ -631,8 +632,9 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
                   *(f"- [`{d.name}/`]({d.name}/README.md)" for d in snapshots), ""]
     lines += [DIFFERENCES, "## Regenerate", "",
               "```", "make experiments                 # the full grid (resumable)",
-              "python -m pccl_agent.experiments --quick    # ~10 min first look",
-              "python -m pccl_agent.experiments --recipe precise --seeds 5   # the grid on "
+              "python -m pccl_agent.research.experiments --quick    # ~10 min first look",
+              "python -m pccl_agent.research.experiments --recipe precise --seeds 5"
+              "   # the grid on "
               "the precise preset",
               _report_command(root, records, out), "```", ""]
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -19,14 +19,14 @@ anyone can check a committed number by evaluating the committed policy again. A 
 run has the policy and no training checkpoint: it can be reported, evaluated, rendered and
 served, not resumed.
 
-    python -m pccl_agent.run_records --root runs/experiments --records docs/results/runs
+    python -m pccl_agent.research.run_records --root runs/experiments --records docs/results/runs
 
 records every complete run folder that has no record yet (``experiments`` does this itself)
 and adds the policy to records made before records kept one, where the run folder that
 made them is still there. A record is never replaced by a run of the same name: delete it
 first to re-record.
 
-    python -m pccl_agent.run_records --verify docs/results/runs/paper/dense-pccl-s0 ...
+    python -m pccl_agent.research.run_records --verify docs/results/runs/paper/dense-pccl-s0 ...
 
 runs both final evaluations of each record again on its committed policy, with the settings
 its evaluation files name, and says whether they come out the same: the same epoch, the
@@ -158,8 +158,8 @@ def _copy_policy(run_dir: Path, target: Path) -> bool:
     at the epoch and env steps its evaluations measured (a run resumed for more epochs
     since). Written atomically either way."""
     if (run_dir / CHECKPOINT).exists():
-        from pccl_agent.checkpoint import CheckpointError  # torch: only when there is one
-        from pccl_agent.policy import export_policy
+        from pccl_agent.training.checkpoint import CheckpointError  # torch: only when there is one
+        from pccl_agent.training.policy import export_policy
 
         try:
             export_policy(run_dir / CHECKPOINT, target, _evaluated_progress(run_dir))
@@ -223,7 +223,7 @@ def record_all(root: Path, records: Path) -> tuple[list[str], list[str]]:
     the ``grid/run`` names recorded and those given a policy. Each run folder is held with
     its training lock meanwhile, and one a ``train`` process holds (a run resumed for more
     epochs) is skipped. What cannot be done is said on stderr and skipped."""
-    from pccl_agent.run_lock import RunFolderBusyError, RunFolderLock
+    from pccl_agent.training.run_lock import RunFolderBusyError, RunFolderLock
 
     written, policies = [], []
     for provenance in sorted(root.glob("*/*/provenance.json")):
@@ -303,7 +303,7 @@ def verify_record(record_dir: Path) -> list[Verdict]:
     """Run the record's final evaluations again on its committed policy and compare: the
     same epoch, the same success count at every precision, final errors within
     ``ERROR_TOLERANCE``. ValueError if the record cannot be verified at all."""
-    from pccl_agent import evaluate
+    from pccl_agent.apps import evaluate
 
     if not is_record(record_dir):
         raise ValueError(f"{record_dir} is not a whole run record")

@@ -39,11 +39,10 @@ from pathlib import Path
 
 import yaml
 
+from pccl_agent.apps.evaluate import DEFAULT_LADDER
 from pccl_agent.config import PAPER_EPOCHS, PRESET_EPOCHS, scaled_decay_epochs
-from pccl_agent.evaluate import DEFAULT_LADDER
-from pccl_agent.machine import machine_facts, source_commit
-from pccl_agent.recipes import ABLATIONS, RECIPE_REVISIONS, RECIPES, recipe_sets
-from pccl_agent.run_records import (
+from pccl_agent.research.recipes import ABLATIONS, RECIPE_REVISIONS, RECIPES, recipe_sets
+from pccl_agent.research.run_records import (
     DEFAULT_RECORDS,
     eval_paths,
     is_complete,
@@ -52,6 +51,7 @@ from pccl_agent.run_records import (
     restore_record,
     write_record,
 )
+from pccl_agent.training.machine import machine_facts, source_commit
 
 METHODS = {"ddpg": "none", "pccl": "pccl"}
 """Method -> ``train --curriculum``: the multi-goal DDPG baseline at fixed e_m, and PCCL."""
@@ -214,19 +214,19 @@ def commands_for(spec: RunSpec, run_dir: Path, eval_episodes: int = EVAL_EPISODE
     commands = []
     if not (run_dir / "summary.json").exists():
         if (run_dir / "checkpoint.pt").exists():
-            commands.append([*python, "pccl_agent.train", "--resume", str(run_dir),
+            commands.append([*python, "pccl_agent.apps.train", "--resume", str(run_dir),
                              "--no-progress"])
         else:
-            commands.append([*python, "pccl_agent.train", *spec.train_args(run_dir)])
+            commands.append([*python, "pccl_agent.apps.train", *spec.train_args(run_dir)])
     evals = eval_paths(run_dir)
     common = ["--checkpoint", str(run_dir), "--episodes", str(eval_episodes),
               "--ladder", LADDER, "--seed", str(spec.seed)]
     if not evals["kinematic"].exists():
-        commands.append([*python, "pccl_agent.evaluate", *common, "--arm-mode", "kinematic",
+        commands.append([*python, "pccl_agent.apps.evaluate", *common, "--arm-mode", "kinematic",
                          "--json", str(evals["kinematic"])])
     if not evals["standin"].exists():
         s = REAL_ROBOT_STANDIN
-        commands.append([*python, "pccl_agent.evaluate", *common, "--arm-mode", s["arm_mode"],
+        commands.append([*python, "pccl_agent.apps.evaluate", *common, "--arm-mode", s["arm_mode"],
                          "--position-noise-std", str(s["position_noise_std"]),
                          "--actuation-delay", str(s["actuation_delay_s"]),
                          "--json", str(evals["standin"])])
@@ -468,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
     for failure in failures:
         print(f"experiments: FAILED {failure}", file=sys.stderr)
     if args.report:
-        from pccl_agent.report import write_report
+        from pccl_agent.research.report import write_report
 
         write_report(root, Path(args.report), records=records)
     return 1 if failures else 0

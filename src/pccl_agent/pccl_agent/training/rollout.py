@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pccl_agent.ddpg import DDPG
-from pccl_agent.task import ReachTask
+from pccl_agent.algos.ddpg import DDPG
+from pccl_agent.task.goals import Goal
+from pccl_agent.task.reach import ReachTask
 from pccl_msgs_py.arm import Arm, ArmState
-from pccl_sim_bridge.goal_sampler import Goal
 
 
 @dataclass

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pccl_agent.rotations import (
+from pccl_agent.task.goals import WRIST_COUPLING_RULES, coupled_wrist_1
+from pccl_agent.task.rotations import (
     canonical_quat,
     geodesic_angle,
     quat_to_rpy,
@@ -21,7 +22,6 @@ from pccl_agent.rotations import (
 )
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import MAX_STEP_RAD, NUM_JOINTS, POSITION_LIMITS
-from pccl_sim_bridge.goal_sampler import WRIST_COUPLING_RULES, coupled_wrist_1
 
 REWARDS = ("dense", "sparse")
 ORIENTATION_DISTANCES = ("geodesic", "euler")

@@ -26,8 +26,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from pccl_agent.checkpoint import CheckpointError
 from pccl_agent.config import ARM_MODES
+from pccl_agent.training.checkpoint import CheckpointError
 
 EXIT_OK, EXIT_USAGE = 0, 2
 DEFAULT_LADDER = (0.01, 0.02, 0.05, 0.10)
@@ -107,7 +107,7 @@ def evaluate_policy(policy: Any, goals: list, arm: Any, epsilons: list[float]
     """Greedy episodes of ``policy`` (a TrainedPolicy) on ``goals`` at each epsilon."""
     import numpy as np
 
-    from pccl_agent.rollout import run_episode
+    from pccl_agent.training.rollout import run_episode
 
     true_pose = getattr(arm, "true_tool_pose7", None)
     rungs = []
@@ -176,9 +176,9 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"--actuation-delay must be in [0, 1] s, got {args.actuation_delay}")
 
     # Heavy imports (torch, pinocchio, mujoco) only after the arguments are known good.
-    from pccl_agent.policy import load_policy
-    from pccl_agent.trainer import EVAL_SEED_OFFSET, seeds_for
-    from pccl_sim_bridge.goal_sampler import GoalSampler
+    from pccl_agent.task.goals import GoalSampler
+    from pccl_agent.training.policy import load_policy
+    from pccl_agent.training.trainer import EVAL_SEED_OFFSET, seeds_for
     from pccl_sim_bridge.inproc_arm import InProcessArm
     from pccl_sim_bridge.kinematics import UR5eKinematics
     from pccl_sim_bridge.simulator import SimConfig

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pccl_agent.policy import TrainedPolicy
-from pccl_agent.rollout import reach_steps
+from pccl_agent.training.policy import TrainedPolicy
+from pccl_agent.training.rollout import reach_steps
 from pccl_msgs_py.arm import Arm, ArmState
 from pccl_msgs_py.contract import NUM_JOINTS
 

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pccl_agent.replay_buffer import ReplayBuffer
-from pccl_agent.task import ReachTask
+from pccl_agent.replay.buffer import ReplayBuffer
+from pccl_agent.task.reach import ReachTask
 
 HER_STRATEGIES = ("none", "future", "final")
 EPSILON_RELABELS = ("none", "tightest", "loguniform")

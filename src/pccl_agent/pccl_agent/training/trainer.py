@@ -17,22 +17,22 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from pccl_agent.affinity import thread_affinity
-from pccl_agent.checkpoint import (
+from pccl_agent.algos.ddpg import make_agent
+from pccl_agent.config import ExperimentConfig
+from pccl_agent.replay.buffer import ReplayBuffer
+from pccl_agent.replay.her import relabel, relabel_epsilon
+from pccl_agent.task.goals import Goal, GoalSampler, on_first_branch
+from pccl_agent.task.reach import ReachTask
+from pccl_agent.training.checkpoint import (
     CheckpointError,
     interrupts_deferred,
     load_checkpoint,
     save_checkpoint,
 )
-from pccl_agent.config import ExperimentConfig
-from pccl_agent.ddpg import make_agent
-from pccl_agent.her import relabel, relabel_epsilon
-from pccl_agent.replay_buffer import ReplayBuffer
-from pccl_agent.rollout import EpisodeResult, replay_fields, run_episode
-from pccl_agent.task import ReachTask
+from pccl_agent.training.rollout import EpisodeResult, replay_fields, run_episode
+from pccl_agent.transports.affinity import thread_affinity
 from pccl_curriculum.schedules import epsilon_at
 from pccl_msgs_py.arm import Arm, ArmTimeoutError
-from pccl_sim_bridge.goal_sampler import Goal, GoalSampler, on_first_branch
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
 logger = logging.getLogger(__name__)

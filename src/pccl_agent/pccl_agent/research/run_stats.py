@@ -2,7 +2,8 @@
 (``run_records``) read back, and the statistics of a group of them that the results report
 and its summary.json show (``report`` turns these into markdown and figures).
 
-``python -m pccl_agent.run_stats RUN...`` prints the per-run table of docs/benchmarks.md."""
+``python -m pccl_agent.research.run_stats RUN...``
+prints the per-run table of docs/benchmarks.md."""
 
 from __future__ import annotations
 
@@ -18,8 +19,8 @@ from typing import Any
 
 import yaml
 
-from pccl_agent.evaluate import DEFAULT_LADDER as LADDER
-from pccl_agent.run_records import EVAL_FILES, read_metrics_text
+from pccl_agent.apps.evaluate import DEFAULT_LADDER as LADDER
+from pccl_agent.research.run_records import EVAL_FILES, read_metrics_text
 
 
 @dataclass
@@ -186,7 +187,7 @@ def current_recipe(runs: list[Run]) -> str | None:
     """The recipe ('paper', or a preset's: ``recipes.RECIPE_ROWS``) that every run of a
     paper grid trained with, as the code defines it now; None for a grid of an earlier
     revision of a recipe (``recipes.RECIPE_REVISIONS``), kept as it was recorded."""
-    from pccl_agent.recipes import RECIPES, recipe_sets
+    from pccl_agent.research.recipes import RECIPES, recipe_sets
 
     for recipe in RECIPES:
         if all(tuple(r.provenance["spec"]["sets"]) == recipe_sets(recipe, r.reward)
@@ -236,11 +237,11 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     p = argparse.ArgumentParser(
-        prog="python -m pccl_agent.run_stats",
+        prog="python -m pccl_agent.research.run_stats",
         description="Print the per-run table of docs/benchmarks.md (success over the "
                     "precision ladder, stand-in success, median error, env steps, time to "
                     "learn, wall time) for run folders or committed run records.",
-        epilog="example: python -m pccl_agent.run_stats docs/results/runs/paper/*-s7")
+        epilog="example: python -m pccl_agent.research.run_stats docs/results/runs/paper/*-s7")
     p.add_argument("runs", nargs="+", type=Path, metavar="RUN",
                    help="run folders (runs/experiments/GRID/NAME) or records "
                         "(docs/results/runs/GRID/NAME) of one e_m")

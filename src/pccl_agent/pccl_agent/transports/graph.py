@@ -1,6 +1,6 @@
 """Starts the training graph's other nodes as child processes and always ends them.
 
-``ros2 run pccl_agent train`` and ``python -m pccl_agent.train`` both use this (a venv has
+``ros2 run pccl_agent train`` and ``python -m pccl_agent.apps.train`` both use this (a venv has
 no ``launch``); on a ROS install ``train.launch.py`` starts the same nodes instead.
 """
 
@@ -14,8 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pccl_agent.affinity import thread_affinity
 from pccl_agent.config import ExperimentConfig
+from pccl_agent.transports.affinity import thread_affinity
 
 logger = logging.getLogger(__name__)
 

@@ -9,7 +9,7 @@ Headless machines need an OpenGL context: ``MUJOCO_GL`` defaults to ``egl`` here
 EGL works without a display or GPU; on Debian/Ubuntu ``libegl1 libegl-mesa0``); set
 ``MUJOCO_GL=osmesa`` or ``glfw`` to use another backend.
 
-Usage: python -m pccl_agent.render --checkpoint runs/<run> --out docs/results/fig1.png
+Usage: python -m pccl_agent.apps.render --checkpoint runs/<run> --out docs/results/fig1.png
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ class Reach:
 
 def record_reach(policy, arm, goal, epsilon: float) -> Reach:
     """The greedy policy's episode towards ``goal``, every joint vector kept."""
-    from pccl_agent.rollout import reach_steps
+    from pccl_agent.training.rollout import reach_steps
 
     desired7 = np.concatenate([goal.position, goal.quat_xyzw])
     state = arm.reset()
@@ -104,7 +104,7 @@ def render_frames(reach: Reach, indices: list[int], width: int, height: int
     """RGB images (height, width, 3) of the arm at ``reach.joints[i]`` for each index."""
     import mujoco
 
-    from pccl_agent.rotations import quat_to_matrix
+    from pccl_agent.task.rotations import quat_to_matrix
     from pccl_sim_bridge.kinematics import UR5eKinematics
     from pccl_sim_bridge.simulator import SimConfig, build_model
 
@@ -162,7 +162,7 @@ def compose(images: list[np.ndarray], titles: list[str], caption: str, out: Path
         ax.axis("off")
     fig.suptitle(caption, fontsize=9)
     out.parent.mkdir(parents=True, exist_ok=True)
-    metadata = {"Software": "pccl_agent.render", "Description": caption}
+    metadata = {"Software": "pccl_agent.apps.render", "Description": caption}
     if command:
         metadata[COMMAND_KEY] = command
     fig.savefig(out, dpi=120, metadata=metadata)
@@ -210,10 +210,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed < 0 or args.search < 1 or (args.goal_index is not None and args.goal_index < 0):
         return fail("--seed and --goal-index must be >= 0 and --search >= 1")
 
-    from pccl_agent.checkpoint import CheckpointError
-    from pccl_agent.policy import load_policy
-    from pccl_agent.trainer import EVAL_SEED_OFFSET
-    from pccl_sim_bridge.goal_sampler import GoalSampler
+    from pccl_agent.task.goals import GoalSampler
+    from pccl_agent.training.checkpoint import CheckpointError
+    from pccl_agent.training.policy import load_policy
+    from pccl_agent.training.trainer import EVAL_SEED_OFFSET
     from pccl_sim_bridge.inproc_arm import InProcessArm
     from pccl_sim_bridge.kinematics import UR5eKinematics
     from pccl_sim_bridge.simulator import SimConfig
@@ -260,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
                "axes.")
     out = Path(args.out)
     argv = sys.argv[1:] if argv is None else argv
-    compose(images, titles, caption, out, shlex.join(["python", "-m", "pccl_agent.render",
+    compose(images, titles, caption, out, shlex.join(["python", "-m", "pccl_agent.apps.render",
                                                       *argv]))
     print(f"wrote {out}: {caption}")
     return EXIT_OK

@@ -6,9 +6,9 @@ Register and make (gymnasium 1.x has no plugin entry points, so a module must be
 for its registration to run; ``import pccl_agent`` alone stays light)::
 
     import gymnasium
-    import pccl_agent.gym_env  # noqa: F401  registers PcclReach-v0
+    import pccl_agent.envs.gym_env  # noqa: F401  registers PcclReach-v0
     env = gymnasium.make("PcclReach-v0", reward="sparse", epsilon=0.05)
-    # or without the import: gymnasium.make("pccl_agent.gym_env:PcclReach-v0", ...)
+    # or without the import: gymnasium.make("pccl_agent.envs.gym_env:PcclReach-v0", ...)
 
 The goal-env contract (gymnasium-robotics ``GoalEnv``, which gymnasium 1.x no longer
 ships): observations are dicts ``observation`` (the paper's state: tool pose in the
@@ -37,10 +37,10 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
-from pccl_agent.task import ReachTask, TaskConfig
+from pccl_agent.task.goals import Goal, GoalSampler, GoalSamplerConfig
+from pccl_agent.task.reach import ReachTask, TaskConfig
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import NUM_JOINTS, POSITION_LIMITS
-from pccl_sim_bridge.goal_sampler import Goal, GoalSampler, GoalSamplerConfig
 from pccl_sim_bridge.inproc_arm import InProcessArm
 from pccl_sim_bridge.kinematics import UR5eKinematics
 from pccl_sim_bridge.simulator import SimConfig
@@ -266,4 +266,4 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
 
 
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="pccl_agent.gym_env:PcclReachEnv")
+    gymnasium.register(id=ENV_ID, entry_point="pccl_agent.envs.gym_env:PcclReachEnv")

@@ -7,7 +7,7 @@
    critic updates; the actor maximises Q1 only.
 
 Networks, exploration, replay, the numpy acting path, the trainer and checkpoints are
-DDPG's (``pccl_agent.ddpg``); the config is the same ``DDPGConfig`` with
+DDPG's (``pccl_agent.algos.ddpg``); the config is the same ``DDPGConfig`` with
 ``algorithm: td3``.
 """
 
@@ -20,8 +20,8 @@ from typing import Any
 import torch
 from torch import nn
 
-from pccl_agent.ddpg import DDPG, DDPGConfig, require_full_state
-from pccl_agent.networks import Critic
+from pccl_agent.algos.ddpg import DDPG, DDPGConfig, require_full_state
+from pccl_agent.algos.networks import Critic
 
 
 def twin_critic_loss(critic: nn.Module, critic2: nn.Module, obs: torch.Tensor,

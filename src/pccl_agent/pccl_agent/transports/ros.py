@@ -3,7 +3,7 @@
 Two nodes in one thread: "pccl_agent" with one EventsExecutor (reset service, curriculum,
 serve's goals; GOTCHAS: the EventsExecutor deadlocks when spun from a background thread
 while another thread publishes) and "pccl_agent_lockstep", which no executor spins: the
-per-step topics, taken directly (``pccl_agent.lockstep``). Every wait is bounded and a
+per-step topics, taken directly (``pccl_agent.transports.lockstep``). Every wait is bounded and a
 timeout names the silent topic or service.
 """
 
@@ -17,7 +17,7 @@ import rclpy
 from std_msgs.msg import Float64MultiArray, Int64
 from std_srvs.srv import Trigger
 
-from pccl_agent.lockstep import DEFAULT_BUSY_POLL_S, LockstepChannel
+from pccl_agent.transports.lockstep import DEFAULT_BUSY_POLL_S, LockstepChannel
 from pccl_msgs_py import contract
 from pccl_msgs_py.arm import ArmState, ArmTimeoutError
 from pccl_msgs_py.contract import ContractError
@@ -69,7 +69,7 @@ class RosArm:
 
     The three lockstep topics (and ``pccl/arm_status``, for refusals) go through a
     ``LockstepChannel``: serialized bytes taken directly, off the executor (see
-    ``pccl_agent.lockstep`` for the measured why). With ``spin_while_waiting`` the main
+    ``pccl_agent.transports.lockstep`` for the measured why). With ``spin_while_waiting`` the main
     executor is spun once right after each command is sent and then whenever the answer
     is slower than the busy poll, so other callbacks (serve's goals) fire mid-reach however
     fast the arm answers; training leaves it off and waits on the channel alone.

@@ -21,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from pccl_agent.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from pccl_agent.algos.ddpg import DDPG, POLICY_STATE_KEYS, make_agent
 from pccl_agent.config import ConfigError, ExperimentConfig, apply_overrides, load_yaml
-from pccl_agent.ddpg import DDPG, POLICY_STATE_KEYS, make_agent
-from pccl_agent.task import ReachTask
+from pccl_agent.task.reach import ReachTask
+from pccl_agent.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from pccl_msgs_py.arm import ArmState
 
 CHECKPOINT_NAME = "checkpoint.pt"

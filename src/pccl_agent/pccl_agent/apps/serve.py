@@ -16,7 +16,7 @@ reach (a shell around the shoulder from the kinematics), tool0 or the wrist cent
 the table plus clearance (defaults: the run's goal sampler), outside an optional --box, or,
 for a policy trained with the planar wrist coupling (its arm keeps tool0's z axis
 horizontal), with tool0's z axis tilted more than epsilon out of the horizontal plane.
-See ``pccl_agent.goal_validation``. Give every goal a distinct ``header.stamp``: results
+See ``pccl_agent.task.validation``. Give every goal a distinct ``header.stamp``: results
 name their goal by it.
 
 Goals that arrive during a reach (--goal-policy):
@@ -67,8 +67,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pccl_agent.checkpoint import CheckpointError
 from pccl_agent.config import ARM_MODES
+from pccl_agent.training.checkpoint import CheckpointError
 from pccl_msgs_py.contract import GOAL_TOPIC
 
 if TYPE_CHECKING:  # rclpy, torch and pinocchio load only once the arguments are good
@@ -77,13 +77,13 @@ if TYPE_CHECKING:  # rclpy, torch and pinocchio load only once the arguments are
     from geometry_msgs.msg import PoseStamped
 
     from pccl_agent.config import ExperimentConfig
-    from pccl_agent.goal_validation import GoalValidator, WorkspaceConfig
-    from pccl_agent.graph import NodeGraph
-    from pccl_agent.policy import TrainedPolicy
-    from pccl_agent.reacher import Reacher
-    from pccl_agent.ros_interface import AgentRosInterface
+    from pccl_agent.serving.reacher import Reacher
+    from pccl_agent.task.validation import GoalValidator, WorkspaceConfig
+    from pccl_agent.training.policy import TrainedPolicy
+    from pccl_agent.transports.graph import NodeGraph
+    from pccl_agent.transports.ros import AgentRosInterface
 
-logger = logging.getLogger("pccl_agent.serve")
+logger = logging.getLogger("pccl_agent.apps.serve")
 
 EXIT_OK, EXIT_USAGE, EXIT_SILENT, EXIT_NODE_DIED = 0, 2, 3, 4
 GOAL_POLICIES = ("queue", "preempt")
@@ -203,7 +203,7 @@ def tilt_rule(max_tilt: float) -> str:
 
 def resolve_workspace(args: argparse.Namespace, config: ExperimentConfig) -> WorkspaceConfig:
     """The goal workspace from the flags; table and clearance default to the run's goals."""
-    from pccl_agent.goal_validation import WorkspaceConfig
+    from pccl_agent.task.validation import WorkspaceConfig
 
     box_lower, box_upper = parse_box(args.box)
     goals = config.goals
@@ -396,8 +396,8 @@ def namespace_remap(ros_args: list[str]) -> str | None:
 
 def _sim_graph(config: ExperimentConfig, args: argparse.Namespace, ros_args: list[str]
                ) -> NodeGraph:
-    from pccl_agent.graph import NodeGraph, sim_node_args
-    from pccl_agent.trainer import seeds_for
+    from pccl_agent.training.trainer import seeds_for
+    from pccl_agent.transports.graph import NodeGraph, sim_node_args
 
     sim_config = copy.deepcopy(config)
     if args.arm_mode is not None:
@@ -432,8 +432,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(str(exc))
 
     # Heavy imports (torch, pinocchio, rclpy) only after the arguments are known good.
-    from pccl_agent.goal_validation import GoalValidator
-    from pccl_agent.policy import load_policy
+    from pccl_agent.task.validation import GoalValidator
+    from pccl_agent.training.policy import load_policy
 
     try:
         policy = load_policy(args.checkpoint)
@@ -452,8 +452,8 @@ def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSetti
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
-    from pccl_agent.reacher import Reacher
-    from pccl_agent.ros_interface import AgentRosInterface
+    from pccl_agent.serving.reacher import Reacher
+    from pccl_agent.transports.ros import AgentRosInterface
     from pccl_msgs_py.arm import ArmTimeoutError
 
     graph = _sim_graph(policy.config, args, ros_args) if args.arm == "sim" else None

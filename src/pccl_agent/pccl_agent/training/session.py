@@ -8,8 +8,8 @@ from types import TracebackType
 from typing import Any
 
 from pccl_agent.config import ExperimentConfig
-from pccl_agent.machine import source_commit
-from pccl_agent.trainer import ScheduleEpsilon, Trainer, seeds_for
+from pccl_agent.training.machine import source_commit
+from pccl_agent.training.trainer import ScheduleEpsilon, Trainer, seeds_for
 
 logger = logging.getLogger(__name__)
 
@@ -46,9 +46,9 @@ class TrainingSession:
             arm = InProcessArm(sim_config_for(cfg))
             epsilon_source = ScheduleEpsilon(cfg.curriculum)
         else:
-            from pccl_agent.affinity import lockstep_cpus
-            from pccl_agent.graph import NodeGraph
-            from pccl_agent.ros_interface import AgentRosInterface
+            from pccl_agent.transports.affinity import lockstep_cpus
+            from pccl_agent.transports.graph import NodeGraph
+            from pccl_agent.transports.ros import AgentRosInterface
 
             cpus = lockstep_cpus() if cfg.train.pin_cpus else None
             if cfg.train.pin_cpus:

@@ -1,0 +1,1 @@
+"""Off-policy actor-critic learners (DDPG, TD3, SAC), one a file, built from dimensions."""

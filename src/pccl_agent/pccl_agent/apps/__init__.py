@@ -1,0 +1,1 @@
+"""The command-line entry points: thin argument parsing over the packages below."""

@@ -1,0 +1,1 @@
+"""The reach task for off-the-shelf RL libraries (Gymnasium)."""

@@ -1,0 +1,1 @@
+"""Replay storage and hindsight relabelling (a buffer concern, not an algorithm)."""
