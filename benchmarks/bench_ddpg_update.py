@@ -22,7 +22,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from pccl_agent.algos.ddpg import DDPG, DDPGConfig, make_agent
+from pccl_agent.algos.ddpg import DDPG, DDPGConfig
+from pccl_agent.algos.factory import make_agent
 from pccl_agent.algos.networks import Actor, Critic
 
 

@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from pccl_agent.algos.ddpg import DDPG, STAT_KEYS, DDPGConfig
+from pccl_agent.algos.factory import agent_from_state_dict
 from pccl_agent.algos.networks import Actor, Critic
 from pccl_agent.algos.normalizer import RunningNormalizer
 
@@ -84,7 +85,7 @@ def test_clip_target_q_bounds_the_bootstrapped_value_and_only_that(algorithm: st
     """With clip_target_q, Q'(s', a') enters the TD target at most target_q_max (the task's
     largest return), so an overestimating target critic cannot feed its excess back; below
     the bound, and with the clip off, the target is unchanged."""
-    from pccl_agent.algos.ddpg import make_agent
+    from pccl_agent.algos.factory import make_agent
 
     rng = np.random.default_rng(3)
     b = {k: torch.from_numpy(v) for k, v in make_batch(rng, 64).items()}
@@ -334,7 +335,7 @@ def test_state_dict_round_trip_weights_only(normalize: bool) -> None:
 
     restored = DDPG(OBS, ACT, cfg, seed=99)
     restored.load_state_dict(state)
-    rebuilt = DDPG.from_state_dict(state)
+    rebuilt = agent_from_state_dict(state)
     obs = rng.standard_normal((5, OBS)).astype(np.float32)
     for other in (restored, rebuilt):
         assert other.n_updates == 3
@@ -359,7 +360,8 @@ def test_state_dict_round_trip_weights_only(normalize: bool) -> None:
 def test_policy_state_is_the_actor_and_acts_identically(algorithm: str,
                                                         normalize: bool) -> None:
     """What a run record keeps: a fraction of the agent, acting bit for bit as it does."""
-    from pccl_agent.algos.ddpg import POLICY_STATE_KEYS, make_agent
+    from pccl_agent.algos.ddpg import POLICY_STATE_KEYS
+    from pccl_agent.algos.factory import make_agent
 
     cfg = DDPGConfig(hidden=(64, 32), normalize_inputs=normalize, algorithm=algorithm)
     rng = np.random.default_rng(0)

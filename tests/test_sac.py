@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from pccl_agent.algos.ddpg import DDPG, DDPGConfig, make_agent
+from pccl_agent.algos.ddpg import DDPG, DDPGConfig
+from pccl_agent.algos.factory import agent_from_state_dict, make_agent
 from pccl_agent.algos.sac import SAC
 
 OBS, ACT = 19, 6
@@ -78,7 +79,7 @@ def test_sac_checkpoint_round_trip_continues_identically() -> None:
     buffer = io.BytesIO()
     torch.save(agent.state_dict(), buffer)
     buffer.seek(0)
-    restored = DDPG.from_state_dict(torch.load(buffer, weights_only=True))
+    restored = agent_from_state_dict(torch.load(buffer, weights_only=True))
     assert isinstance(restored, SAC)
     r1, r2 = np.random.default_rng(8), np.random.default_rng(8)
     agent.train(lambda n: make_batch(r1, n), 3)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from pccl_agent.algos.ddpg import DDPG, DDPGConfig, make_agent
+from pccl_agent.algos.ddpg import DDPG, DDPGConfig
+from pccl_agent.algos.factory import agent_from_state_dict, make_agent
 from pccl_agent.algos.td3 import TD3
 
 OBS, ACT = 19, 6
@@ -94,7 +95,7 @@ def test_same_seed_same_updates_and_checkpoint_round_trip() -> None:
     buffer = io.BytesIO()
     torch.save(a.state_dict(), buffer)
     buffer.seek(0)
-    restored = DDPG.from_state_dict(torch.load(buffer, weights_only=True))
+    restored = agent_from_state_dict(torch.load(buffer, weights_only=True))
     assert isinstance(restored, TD3)
     rng_a, rng_r = np.random.default_rng(6), np.random.default_rng(6)
     a.train(lambda n: make_batch(rng_a, n), 4)

@@ -12,7 +12,8 @@ import numpy as np
 
 from pccl_msgs_py.arm import ArmState
 from pccl_sim_bridge.kinematics import UR5eKinematics
-from pccl_sim_bridge.simulator import SimConfig, StepReport, UR5eSim
+from pccl_sim_bridge.sim_config import SimConfig
+from pccl_sim_bridge.simulator import StepReport, UR5eSim
 
 
 def arm_state(report: StepReport, kinematics: UR5eKinematics, stamp_ns: int) -> ArmState:
@@ -34,6 +35,10 @@ class InProcessArm:
     def reset(self) -> ArmState:
         self.last_report = self.sim.reset()
         return arm_state(self.last_report, self.kinematics, next(self._stamps))
+
+    def reseed(self, seed: int) -> None:
+        """Restart the simulator's own randomness (sensor noise) from ``seed``."""
+        self.sim.reset(seed=seed)
 
     def step(self, increment: np.ndarray) -> ArmState:
         self.last_report = self.sim.step(increment)

@@ -10,7 +10,7 @@ increment to the per-step maximum and every setpoint to the joint limits (never 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -19,97 +19,11 @@ import numpy as np
 from pccl_msgs_py.contract import (
     JOINT_NAMES,
     MAX_EFFORT,
-    MAX_JOINT_VELOCITY,
-    MAX_STEP_RAD,
     NUM_JOINTS,
-    PAPER_INITIAL_POSE,
-    POSITION_LIMITS,
     validate_joint_vector,
 )
 from pccl_sim_bridge.description import ur5e_urdf_path
-
-MODES = ("dynamic", "kinematic")
-
-
-@dataclass
-class SimConfig:
-    """Simulator settings; the sim node declares one ROS parameter per field."""
-
-    mode: str = "dynamic"
-    """'dynamic' (servos, gravity, settling) or 'kinematic' (ideal tracking)."""
-    control_period: float = 0.6
-    """Most simulated seconds one step may take (s). Must cover a full pi/6 move within the
-    velocity and acceleration limits (0.35 s at the defaults) plus settling."""
-    timestep: float = 0.004
-    """Physics substep (s). 4 ms with the implicitfast integrator gave the same settling
-    (within 1e-3 rad on 100 % of random pi/6 steps) and the same velocity peak (2.30 rad/s)
-    as 2 ms, at half the substeps (measured, docs/benchmarks.md)."""
-    substeps_per_check: int = 5
-    """Substeps run in C between two settle checks; one setpoint update per check."""
-    settle_position_tol: float = 1e-3
-    """A step is settled when every joint is this close to its setpoint (rad) ..."""
-    settle_velocity_tol: float = 0.02
-    """... and moves slower than this (rad/s)."""
-    servo_kp: tuple[float, ...] = (8000.0, 8000.0, 8000.0, 2000.0, 2000.0, 2000.0)
-    """Position servo stiffness per joint (Nm/rad)."""
-    servo_damping_ratio: float = 1.0
-    """Servo damping as a ratio of critical, at the initial pose's joint inertia."""
-    armature: float = 0.1
-    """Rotor inertia reflected at each joint (kg m^2), as in common UR5e models."""
-    initial_pose: tuple[float, ...] = tuple(PAPER_INITIAL_POSE.tolist())
-    """Joint angles (rad) that reset() returns to: the paper's start pose by default."""
-    max_acceleration: float = 25.0
-    """Joint acceleration bound (rad/s^2) used to time each move. Measured: at 40 the
-    shoulder torque saturates (150 Nm) on full pi/6 steps and the arm then catches up at
-    up to 1.08x the velocity limit; at 25 the peak stays at 0.73x (2.3 rad/s)."""
-    max_step: float = MAX_STEP_RAD
-    """Largest joint change per step (rad); bigger increments are clamped to it."""
-    position_noise_std: float = 0.0
-    """Std of Gaussian noise added to reported joint positions (rad); 0 = exact."""
-    actuation_delay_s: float = 0.0
-    """Dynamic mode: dead time (s) between a command and the start of its motion, during
-    which the servos keep the previous command, as a real controller's latency. It counts
-    against control_period."""
-    seed: int = 0
-    """Seed of the simulator's own randomness (sensor noise)."""
-    urdf_path: str = ""
-    """Robot description to load; empty = the shipped UR5e."""
-    limits: np.ndarray = field(default_factory=lambda: POSITION_LIMITS.copy())
-
-    def validate(self) -> None:
-        """Raise ValueError naming the first field that is out of range."""
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got '{self.mode}'")
-        if not (self.timestep > 0 and math.isfinite(self.timestep)):
-            raise ValueError(f"timestep must be > 0, got {self.timestep}")
-        if not (0 < self.max_step <= MAX_STEP_RAD + 1e-12):
-            raise ValueError(f"max_step must be in (0, pi/6], got {self.max_step}")
-        if not (math.isfinite(self.max_acceleration) and self.max_acceleration > 0):
-            raise ValueError(f"max_acceleration must be > 0, got {self.max_acceleration}")
-        min_period = move_duration(np.full(NUM_JOINTS, self.max_step), self.max_acceleration)
-        if not (math.isfinite(self.actuation_delay_s) and 0 <= self.actuation_delay_s <= 1.0):
-            raise ValueError(f"actuation_delay_s must be in [0, 1], got {self.actuation_delay_s}")
-        min_period += self.actuation_delay_s
-        if not (math.isfinite(self.control_period) and self.control_period >= min_period):
-            raise ValueError(
-                f"control_period must be >= {min_period:.4f} s (actuation delay plus a full "
-                f"max_step move within the velocity and acceleration limits), got "
-                f"{self.control_period}")
-        if self.substeps_per_check < 1:
-            raise ValueError(f"substeps_per_check must be >= 1, got {self.substeps_per_check}")
-        if not (self.settle_position_tol > 0 and self.settle_velocity_tol > 0):
-            raise ValueError("settle_position_tol and settle_velocity_tol must be > 0")
-        if len(self.servo_kp) != NUM_JOINTS or min(self.servo_kp) <= 0:
-            raise ValueError(f"servo_kp must be {NUM_JOINTS} positive gains, got {self.servo_kp}")
-        if self.servo_damping_ratio <= 0 or self.armature < 0:
-            raise ValueError("servo_damping_ratio must be > 0 and armature >= 0")
-        if not (self.position_noise_std >= 0 and math.isfinite(self.position_noise_std)):
-            raise ValueError(f"position_noise_std must be >= 0, got {self.position_noise_std}")
-        q0 = np.asarray(self.initial_pose, dtype=np.float64)
-        if q0.shape != (NUM_JOINTS,) or not np.all(np.isfinite(q0)):
-            raise ValueError(f"initial_pose must be {NUM_JOINTS} finite angles, got {q0.tolist()}")
-        if np.any(q0 < self.limits[:, 0]) or np.any(q0 > self.limits[:, 1]):
-            raise ValueError(f"initial_pose {q0.tolist()} is outside the joint limits")
+from pccl_sim_bridge.sim_config import SimConfig, move_duration
 
 
 @dataclass
@@ -243,16 +157,6 @@ class UR5eSim:
             settled=settled,
             sim_time=sim_time,
         )
-
-
-def move_duration(delta: np.ndarray, max_acceleration: float) -> float:
-    """Shortest time (s) for a cubic move of ``delta`` (6,) rad within the velocity and
-    acceleration limits: a cubic peaks at 1.5 delta / T in velocity and 6 delta / T^2 in
-    acceleration."""
-    span = np.abs(delta)
-    by_velocity = float(np.max(1.5 * span / MAX_JOINT_VELOCITY))
-    by_acceleration = float(np.sqrt(np.max(6.0 * span / max_acceleration)))
-    return max(by_velocity, by_acceleration)
 
 
 def build_model(config: SimConfig) -> mujoco.MjModel:

@@ -440,35 +440,9 @@ class DDPG:
         self.n_updates = int(state["n_updates"])
         self.sync_policy()
 
-    @classmethod
-    def from_state_dict(cls, state: Mapping[str, Any]) -> DDPG:
-        """Build an agent (with the checkpoint's config and algorithm) and load it."""
-        fields = {f.name for f in dataclasses.fields(DDPGConfig)}
-        cfg = {k: v for k, v in state["config"].items() if k in fields}
-        cfg["hidden"] = tuple(int(h) for h in cfg["hidden"])
-        agent = make_agent(int(state["obs_dim"]), int(state["act_dim"]), DDPGConfig(**cfg),
-                           seed=int(state["seed"]))
-        agent.load_state_dict(state)
-        return agent
-
 
 def require_full_state(state: Mapping[str, Any]) -> None:
     """ValueError, said plainly, for a policy-only state where training needs the agent."""
     if "critic" not in state:
         raise ValueError("a policy-only state (an exported policy.pt) has no critic or "
                          "optimizers: it can act, not resume training")
-
-
-def make_agent(obs_dim: int, act_dim: int, config: DDPGConfig | None = None,
-               seed: int = 0) -> DDPG:
-    """The agent ``config.algorithm`` names: DDPG, or TD3 or SAC (DDPG subclasses)."""
-    config = config or DDPGConfig()
-    if config.algorithm == "td3":
-        from pccl_agent.algos.td3 import TD3
-
-        return TD3(obs_dim, act_dim, config, seed)
-    if config.algorithm == "sac":
-        from pccl_agent.algos.sac import SAC
-
-        return SAC(obs_dim, act_dim, config, seed)
-    return DDPG(obs_dim, act_dim, config, seed)

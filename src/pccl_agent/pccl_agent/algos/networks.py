@@ -58,3 +58,12 @@ class Critic(nn.Module):
 
     def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, action], dim=-1))  # (B, 1)
+
+
+def twin_critic_loss(critic: nn.Module, critic2: nn.Module, obs: torch.Tensor,
+                     action: torch.Tensor, y: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Both critics regress on the one target ``y``; also Q1's mean (TD3 and SAC)."""
+    q1 = critic(obs, action)
+    loss = nn.functional.mse_loss(q1, y) + nn.functional.mse_loss(critic2(obs, action), y)
+    return loss, q1.detach().mean()

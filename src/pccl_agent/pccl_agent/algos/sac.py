@@ -26,8 +26,7 @@ import torch
 from torch import nn
 
 from pccl_agent.algos.ddpg import DDPG, DDPGConfig, require_full_state
-from pccl_agent.algos.networks import Critic, mlp
-from pccl_agent.algos.td3 import twin_critic_loss
+from pccl_agent.algos.networks import Critic, mlp, twin_critic_loss
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 

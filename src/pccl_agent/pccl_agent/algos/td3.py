@@ -18,19 +18,9 @@ from collections.abc import Mapping
 from typing import Any
 
 import torch
-from torch import nn
 
 from pccl_agent.algos.ddpg import DDPG, DDPGConfig, require_full_state
-from pccl_agent.algos.networks import Critic
-
-
-def twin_critic_loss(critic: nn.Module, critic2: nn.Module, obs: torch.Tensor,
-                     action: torch.Tensor, y: torch.Tensor
-                     ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Both critics regress on the one target ``y``; also Q1's mean (TD3 and SAC)."""
-    q1 = critic(obs, action)
-    loss = nn.functional.mse_loss(q1, y) + nn.functional.mse_loss(critic2(obs, action), y)
-    return loss, q1.detach().mean()
+from pccl_agent.algos.networks import Critic, twin_critic_loss
 
 
 class TD3(DDPG):

@@ -179,9 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     from pccl_agent.task.goals import GoalSampler
     from pccl_agent.training.policy import load_policy
     from pccl_agent.training.trainer import EVAL_SEED_OFFSET, seeds_for
-    from pccl_sim_bridge.inproc_arm import InProcessArm
+    from pccl_agent.transports.inprocess import inprocess_sim_config, make_inprocess_arm
     from pccl_sim_bridge.kinematics import UR5eKinematics
-    from pccl_sim_bridge.simulator import SimConfig
 
     try:
         policy = load_policy(args.checkpoint)
@@ -195,11 +194,10 @@ def main(argv: list[str] | None = None) -> int:
     kinematics = UR5eKinematics()
     sampler = GoalSampler(config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
     goals = [sampler.sample() for _ in range(args.episodes)]
-    sim_config = SimConfig(mode=arm_mode, position_noise_std=args.position_noise_std,
-                           actuation_delay_s=args.actuation_delay,
-                           seed=seeds_for(args.seed)["sim"])
-    sim_config.control_period += args.actuation_delay  # the delay must not cut moves short
-    arm = InProcessArm(sim_config, kinematics)
+    sim_config = inprocess_sim_config(arm_mode, seeds_for(args.seed)["sim"],
+                                      position_noise_std=args.position_noise_std,
+                                      actuation_delay_s=args.actuation_delay)
+    arm = make_inprocess_arm(sim_config, kinematics)
     t0 = time.perf_counter()
     try:
         rungs = evaluate_policy(policy, goals, arm, epsilons)

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported anywhere
+# Before the simulator (and so mujoco) is first imported: its GL backend is chosen then.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse
 import math
@@ -30,8 +31,6 @@ import numpy as np
 EXIT_OK, EXIT_USAGE, EXIT_NO_GL = 0, 2, 3
 COMMAND_KEY = "Comment"
 """The PNG text chunk that holds the command a figure was made by (``report`` reads it)."""
-ARM_RGBA = (0.62, 0.72, 0.82, 1.0)
-TABLE_RGBA = (0.55, 0.52, 0.47, 1.0)
 
 
 @dataclass
@@ -71,77 +70,12 @@ def frames_to_show(n_states: int) -> list[int]:
     return sorted(set(picks))
 
 
-def _add_triad(scene, position: np.ndarray, rotation: np.ndarray, length: float,
-               radius: float, alpha: float) -> None:
-    import mujoco
-
-    for axis in range(3):
-        if scene.ngeom >= scene.maxgeom:
-            return
-        rgba = np.zeros(4, dtype=np.float32)
-        rgba[axis], rgba[3] = 1.0, alpha
-        end = position + length * rotation[:, axis]
-        geom = scene.geoms[scene.ngeom]
-        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
-                            np.eye(3).ravel(), rgba)
-        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, position, end)
-        scene.ngeom += 1
-
-
-def _add_sphere(scene, position: np.ndarray, radius: float, rgba: tuple) -> None:
-    import mujoco
-
-    if scene.ngeom >= scene.maxgeom:
-        return
-    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE,
-                        np.array([radius, 0, 0]), position, np.eye(3).ravel(),
-                        np.asarray(rgba, dtype=np.float32))
-    scene.ngeom += 1
-
-
 def render_frames(reach: Reach, indices: list[int], width: int, height: int
                   ) -> list[np.ndarray]:
     """RGB images (height, width, 3) of the arm at ``reach.joints[i]`` for each index."""
-    import mujoco
+    from pccl_agent.transports.inprocess import render_arm
 
-    from pccl_agent.task.rotations import quat_to_matrix
-    from pccl_sim_bridge.kinematics import UR5eKinematics
-    from pccl_sim_bridge.simulator import SimConfig, build_model
-
-    model = build_model(SimConfig(mode="kinematic"))
-    for g in range(model.ngeom):
-        is_table = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) == "table"
-        model.geom_rgba[g] = TABLE_RGBA if is_table else ARM_RGBA
-    model.vis.headlight.ambient[:] = (0.45, 0.45, 0.45)
-    model.vis.headlight.diffuse[:] = (0.6, 0.6, 0.6)
-    model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
-    model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-    data = mujoco.MjData(model)
-    kinematics = UR5eKinematics()
-    goal_rot = quat_to_matrix(reach.goal7[3:])
-    camera = mujoco.MjvCamera()
-    camera.lookat[:] = (0.0, 0.0, 0.5)
-    camera.distance, camera.azimuth, camera.elevation = 1.9, 140.0, -20.0
-    images = []
-    try:
-        renderer = mujoco.Renderer(model, height, width)
-    except Exception as exc:  # MuJoCo raises plain exceptions when no GL context exists
-        raise RuntimeError(
-            f"no OpenGL context for offscreen rendering ({exc}); set MUJOCO_GL=egl (or "
-            f"osmesa) before mujoco is first imported (now: "
-            f"{os.environ.get('MUJOCO_GL', 'unset')})") from exc
-    with renderer:
-        for i in indices:
-            data.qpos[:6] = reach.joints[i]
-            mujoco.mj_forward(model, data)
-            renderer.update_scene(data, camera)
-            scene = renderer.scene
-            _add_sphere(scene, reach.goal7[:3], 0.025, (1.0, 0.85, 0.1, 0.6))
-            _add_triad(scene, reach.goal7[:3], goal_rot, 0.12, 0.007, 0.9)
-            tool = kinematics.fk(reach.joints[i])
-            _add_triad(scene, tool.position, tool.rotation, 0.08, 0.005, 0.6)
-            images.append(renderer.render().copy())
-    return images
+    return render_arm(reach.joints[indices], reach.goal7, width, height)
 
 
 def compose(images: list[np.ndarray], titles: list[str], caption: str, out: Path,
@@ -214,9 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     from pccl_agent.training.checkpoint import CheckpointError
     from pccl_agent.training.policy import load_policy
     from pccl_agent.training.trainer import EVAL_SEED_OFFSET
-    from pccl_sim_bridge.inproc_arm import InProcessArm
+    from pccl_agent.transports.inprocess import inprocess_sim_config, make_inprocess_arm
     from pccl_sim_bridge.kinematics import UR5eKinematics
-    from pccl_sim_bridge.simulator import SimConfig
 
     try:
         policy = load_policy(args.checkpoint)
@@ -227,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     sampler = GoalSampler(policy.config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
     count = (args.goal_index + 1) if args.goal_index is not None else args.search
     goals = [sampler.sample() for _ in range(count)]
-    arm = InProcessArm(SimConfig(mode="kinematic"), kinematics)
+    arm = make_inprocess_arm(inprocess_sim_config("kinematic", seed=0), kinematics)
     try:
         if args.goal_index is not None:
             index, reach = args.goal_index, record_reach(policy, arm, goals[-1], epsilon)

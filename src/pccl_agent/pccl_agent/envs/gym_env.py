@@ -39,11 +39,10 @@ from gymnasium import spaces
 
 from pccl_agent.task.goals import Goal, GoalSampler, GoalSamplerConfig
 from pccl_agent.task.reach import ReachTask, TaskConfig
+from pccl_agent.transports.inprocess import inprocess_sim_config, make_inprocess_arm
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import NUM_JOINTS, POSITION_LIMITS
-from pccl_sim_bridge.inproc_arm import InProcessArm
 from pccl_sim_bridge.kinematics import UR5eKinematics
-from pccl_sim_bridge.simulator import SimConfig
 
 ENV_ID = "PcclReach-v0"
 POSITION_BOUND = 1.5
@@ -101,8 +100,9 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
             raise ValueError("goal_config.wrist_coupling_rule and wrist_coupling_rule must agree")
         self.epsilon = epsilon
         kinematics = UR5eKinematics()
-        self.arm = InProcessArm(SimConfig(mode=arm_mode, position_noise_std=position_noise_std),
-                                kinematics)
+        self.arm = make_inprocess_arm(
+            inprocess_sim_config(arm_mode, seed=0, position_noise_std=position_noise_std),
+            kinematics)
         self.goal_sampler = GoalSampler(goal_config, kinematics)
         self.render_mode = render_mode
         self.max_steps = int(max_steps)
@@ -227,7 +227,7 @@ class PcclReachEnv(gymnasium.Env[dict[str, np.ndarray], np.ndarray]):
         super().reset(seed=seed)
         if seed is not None or not self._sim_seeded:
             # The simulator's noise stream follows the env's seed (one draw per seeding).
-            self.arm.sim.reset(seed=int(self.np_random.integers(2**63 - 1)))
+            self.arm.reseed(int(self.np_random.integers(2**63 - 1)))
             self._sim_seeded = True
         self.goal_sampler.rng = self.np_random
         desired7 = self._goal_from_options(options)

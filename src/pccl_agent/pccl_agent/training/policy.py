@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from pccl_agent.algos.ddpg import DDPG, POLICY_STATE_KEYS, make_agent
+from pccl_agent.algos.ddpg import DDPG, POLICY_STATE_KEYS
+from pccl_agent.algos.factory import make_agent
 from pccl_agent.config import ConfigError, ExperimentConfig, apply_overrides, load_yaml
 from pccl_agent.task.reach import ReachTask
 from pccl_agent.training.checkpoint import CheckpointError, load_checkpoint, save_checkpoint

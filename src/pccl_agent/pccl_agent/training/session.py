@@ -5,22 +5,22 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pccl_agent.config import ExperimentConfig
 from pccl_agent.training.machine import source_commit
 from pccl_agent.training.trainer import ScheduleEpsilon, Trainer, seeds_for
+from pccl_agent.transports.inprocess import inprocess_sim_config, make_inprocess_arm
+
+if TYPE_CHECKING:
+    from pccl_sim_bridge.sim_config import SimConfig
 
 logger = logging.getLogger(__name__)
 
 
-def sim_config_for(config: ExperimentConfig):
-    """The simulator both transports run for this config (same mode, same seed).
-
-    Imported here, not at module level: over ROS the agent process never loads MuJoCo."""
-    from pccl_sim_bridge.simulator import SimConfig
-
-    return SimConfig(mode=config.train.arm_mode, seed=seeds_for(config.train.seed)["sim"])
+def sim_config_for(config: ExperimentConfig) -> SimConfig:
+    """The simulator both transports run for this config (same mode, same seed)."""
+    return inprocess_sim_config(config.train.arm_mode, seeds_for(config.train.seed)["sim"])
 
 
 class TrainingSession:
@@ -41,9 +41,7 @@ class TrainingSession:
     def __enter__(self) -> TrainingSession:
         cfg = self.config
         if cfg.train.transport == "inproc":
-            from pccl_sim_bridge.inproc_arm import InProcessArm
-
-            arm = InProcessArm(sim_config_for(cfg))
+            arm = make_inprocess_arm(sim_config_for(cfg))
             epsilon_source = ScheduleEpsilon(cfg.curriculum)
         else:
             from pccl_agent.transports.affinity import lockstep_cpus

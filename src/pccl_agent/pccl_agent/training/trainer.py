@@ -17,7 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from pccl_agent.algos.ddpg import make_agent
+from pccl_agent.algos.factory import make_agent
 from pccl_agent.config import ExperimentConfig
 from pccl_agent.replay.buffer import ReplayBuffer
 from pccl_agent.replay.her import relabel, relabel_epsilon
