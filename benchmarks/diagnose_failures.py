@@ -41,7 +41,7 @@ def descent_reaches(kinematics, task, joints: np.ndarray, desired7: np.ndarray,
                     epsilon: float, iterations: int = 300) -> bool:
     """True when damped least squares from ``joints`` (6,) gets the tool within
     ``epsilon`` of ``desired7`` (m and rad) moving only the joints the task drives."""
-    from pccl_agent.task.goals import couple_wrist
+    from pccl_agent.task.wrist import couple_wrist
     from pccl_msgs_py.contract import POSITION_LIMITS
 
     coupled = task.config.wrist_coupling
@@ -79,7 +79,7 @@ def descent_reaches(kinematics, task, joints: np.ndarray, desired7: np.ndarray,
 
 def branch_crossings(joints: np.ndarray) -> int:
     """How often a joint path (n, 6) crosses the coupling's branch boundary."""
-    from pccl_agent.task.goals import on_first_branch
+    from pccl_agent.task.wrist import on_first_branch
 
     sides = np.atleast_1d(on_first_branch(joints)).astype(np.int8)
     return int(np.count_nonzero(np.diff(sides)))
@@ -88,7 +88,7 @@ def branch_crossings(joints: np.ndarray) -> int:
 def wrist_lag(joints: np.ndarray, rule: str = "paper") -> np.ndarray:
     """(n,) rad: how far wrist_1 is from the coupled angle (coupling ``rule``) of each
     joint vector (n, 6)."""
-    from pccl_agent.task.goals import coupled_wrist_1
+    from pccl_agent.task.wrist import coupled_wrist_1
 
     return np.abs(joints[:, 3] - coupled_wrist_1(joints[:, 1], joints[:, 2], rule))
 
@@ -112,7 +112,8 @@ def main(argv: list[str] | None = None) -> int:
         print("diagnose_failures: need 0 < --epsilon < 1, --episodes > 0, --window > 0",
               file=sys.stderr)
         return 2
-    from pccl_agent.task.goals import GoalSampler, on_first_branch
+    from pccl_agent.task.goals import GoalSampler
+    from pccl_agent.task.wrist import on_first_branch
     from pccl_agent.training.policy import load_policy
     from pccl_agent.training.rollout import reach_steps
     from pccl_agent.training.trainer import EVAL_SEED_OFFSET

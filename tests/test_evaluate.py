@@ -307,7 +307,7 @@ def test_failure_diagnosis_counts_branch_crossings_and_wrist_lag() -> None:
     twice; a wrist on its coupled angle lags by 0, one 0.3 rad off by 0.3."""
     import importlib.util
 
-    from pccl_agent.task.goals import couple_wrist, on_first_branch
+    from pccl_agent.task.wrist import couple_wrist, on_first_branch
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
     spec = importlib.util.spec_from_file_location("diagnose_failures", path)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pccl_agent.config import ConfigError, ExperimentConfig, TrainConfig
-from pccl_agent.task.goals import on_first_branch
+from pccl_agent.task.wrist import on_first_branch
 
 
 def same_goal(a, b) -> bool:

@@ -13,10 +13,8 @@ from pccl_agent.task.goals import (
     DEFAULT_SAMPLING_UPPER,
     GoalSampler,
     GoalSamplerConfig,
-    couple_wrist,
-    on_first_branch,
-    paper_wrist_1,
 )
+from pccl_agent.task.wrist import couple_wrist, on_first_branch, paper_wrist_1
 from pccl_msgs_py.contract import PAPER_INITIAL_POSE, POSITION_LIMITS
 from pccl_sim_bridge.kinematics import HEIGHT_CHECK_FRAMES, UR5eKinematics
 

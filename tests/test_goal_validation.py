@@ -13,13 +13,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pccl_agent.task.goals import GoalSampler, GoalSamplerConfig, couple_wrist
+from pccl_agent.task.goals import GoalSampler, GoalSamplerConfig
 from pccl_agent.task.validation import (
     QUAT_NORM_TOLERANCE,
     GoalValidator,
     WorkspaceConfig,
     reach_envelope,
 )
+from pccl_agent.task.wrist import couple_wrist
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
 KIN = UR5eKinematics()

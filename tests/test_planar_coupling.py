@@ -23,13 +23,15 @@ from pccl_agent.task.goals import (
     DEFAULT_SAMPLING_UPPER,
     GoalSampler,
     GoalSamplerConfig,
+)
+from pccl_agent.task.reach import ReachTask, TaskConfig
+from pccl_agent.task.wrist import (
     couple_wrist,
     coupled_wrist_1,
     on_first_branch,
     paper_wrist_1,
     planar_wrist_1,
 )
-from pccl_agent.task.reach import ReachTask, TaskConfig
 from pccl_msgs_py.contract import MAX_STEP_RAD, PAPER_INITIAL_POSE, POSITION_LIMITS
 from pccl_sim_bridge.kinematics import UR5eKinematics
 

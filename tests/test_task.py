@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pccl_agent.task.goals import paper_wrist_1
 from pccl_agent.task.reach import ReachTask, TaskConfig
 from pccl_agent.task.rotations import geodesic_angle, quat_to_rpy, rpy_to_quat
+from pccl_agent.task.wrist import paper_wrist_1
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import MAX_STEP_RAD, PAPER_INITIAL_POSE
 from pccl_sim_bridge.kinematics import UR5eKinematics

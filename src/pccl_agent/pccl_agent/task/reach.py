@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pccl_agent.task.goals import WRIST_COUPLING_RULES, coupled_wrist_1
 from pccl_agent.task.rotations import (
     canonical_quat,
     geodesic_angle,
@@ -20,6 +19,7 @@ from pccl_agent.task.rotations import (
     rpy_to_quat,
     wrap_angle,
 )
+from pccl_agent.task.wrist import WRIST_COUPLING_RULES, coupled_wrist_1
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import MAX_STEP_RAD, NUM_JOINTS, POSITION_LIMITS
 

@@ -21,8 +21,9 @@ from pccl_agent.algos.factory import make_agent
 from pccl_agent.config import ExperimentConfig
 from pccl_agent.replay.buffer import ReplayBuffer
 from pccl_agent.replay.her import relabel, relabel_epsilon
-from pccl_agent.task.goals import Goal, GoalSampler, on_first_branch
+from pccl_agent.task.goals import Goal, GoalSampler
 from pccl_agent.task.reach import ReachTask
+from pccl_agent.task.wrist import on_first_branch
 from pccl_agent.training.checkpoint import (
     CheckpointError,
     interrupts_deferred,
