@@ -55,7 +55,6 @@ Exit codes: 0 stopped by SIGINT/SIGTERM, 2 bad arguments or an unusable checkpoi
 from __future__ import annotations
 
 import argparse
-import collections
 import copy
 import itertools
 import logging
@@ -63,16 +62,15 @@ import math
 import signal
 import sys
 import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pccl_agent.config import ARM_MODES
+from pccl_agent.serving.goal_queue import GOAL_POLICIES, ReachReport, ServeSettings
 from pccl_agent.training.checkpoint import CheckpointError
 from pccl_msgs_py.contract import GOAL_TOPIC
 
 if TYPE_CHECKING:  # rclpy, torch and pinocchio load only once the arguments are good
-    import numpy as np
     from diagnostic_msgs.msg import DiagnosticStatus
     from geometry_msgs.msg import PoseStamped
 
@@ -86,22 +84,9 @@ if TYPE_CHECKING:  # rclpy, torch and pinocchio load only once the arguments are
 logger = logging.getLogger("pccl_agent.apps.serve")
 
 EXIT_OK, EXIT_USAGE, EXIT_SILENT, EXIT_NODE_DIED = 0, 2, 3, 4
-GOAL_POLICIES = ("queue", "preempt")
 ARMS = ("sim", "attach")
-REJECTED, ARM_ERROR = "rejected", "arm_error"
 SIM_IDLE_PUBLISH_HZ = 10.0
 """With --arm sim, the sim publishes its state at this rate between goals (like a driver)."""
-
-
-@dataclass
-class ServeSettings:
-    """How goals are served; one field per command-line flag."""
-
-    epsilon: float
-    max_steps: int
-    goal_policy: str = "queue"
-    queue_size: int = 16
-    reset_each_goal: bool = False
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -221,56 +206,22 @@ def resolve_workspace(args: argparse.Namespace, config: ExperimentConfig) -> Wor
         max_tool_axis_tilt=max_tilt).validate()
 
 
-def result_status(goal_stamp_ns: int, frame_id: str, outcome: str, message: str,
-                  epsilon: float, max_steps: int, name: str, success: bool = False,
-                  steps: int = 0, position_error: float = math.nan,
-                  orientation_error: float = math.nan, final_stamp_ns: int | None = None,
-                  final_joints: np.ndarray | None = None,
-                  start_joints: np.ndarray | None = None) -> DiagnosticStatus:
+def result_message(report: ReachReport, name: str) -> DiagnosticStatus:
     """The ``pccl/reach_result`` message of one goal (see the module docstring)."""
     from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
-    if outcome == "reached":
-        level = DiagnosticStatus.OK
-    elif outcome in (REJECTED, ARM_ERROR):
-        level = DiagnosticStatus.ERROR
-    else:
-        level = DiagnosticStatus.WARN
-    values = {
-        "goal_stamp_ns": str(goal_stamp_ns),
-        "success": "true" if success else "false",
-        "steps": str(int(steps)),
-        "position_error_m": repr(float(position_error)),
-        "orientation_error_rad": repr(float(orientation_error)),
-        "epsilon": repr(float(epsilon)),
-        "outcome": outcome,
-        "max_steps": str(int(max_steps)),
-        "goal_frame_id": frame_id,
-        "final_stamp_ns": "" if final_stamp_ns is None else str(final_stamp_ns),
-        "final_joint_positions": _joints_text(final_joints),
-        "start_joint_positions": _joints_text(start_joints),
-    }
-    return DiagnosticStatus(level=level, name=name, message=message, hardware_id="",
-                            values=[KeyValue(key=k, value=v) for k, v in values.items()])
-
-
-def _joints_text(joints: np.ndarray | None) -> str:
-    return "" if joints is None else ",".join(repr(float(v)) for v in joints)
-
-
-@dataclass
-class _Goal:
-    stamp_ns: int
-    frame_id: str
-    pose7: np.ndarray  # (7,) position + unit quaternion xyzw, validated
+    level = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
+             "ERROR": DiagnosticStatus.ERROR}[report.severity]
+    return DiagnosticStatus(level=level, name=name, message=report.message, hardware_id="",
+                            values=[KeyValue(key=k, value=v) for k, v in report.values().items()])
 
 
 class GoalServer:
-    """The serve node's goal side: subscription, validation, queue, results.
+    """The serve node's goal side over ROS: ``pccl/goal`` in, ``pccl/reach_result`` out.
 
     Everything runs on the agent node's one EventsExecutor thread: goal callbacks fire
     while the arm is being stepped (RosArm spins it while it waits), so a goal can queue or
-    pre-empt mid-reach.
+    pre-empt mid-reach. The queue's rules are ``serving.goal_queue.GoalQueue``'s.
     """
 
     def __init__(self, ros: AgentRosInterface, reacher: Reacher, validator: GoalValidator,
@@ -278,111 +229,37 @@ class GoalServer:
         from diagnostic_msgs.msg import DiagnosticStatus
         from geometry_msgs.msg import PoseStamped
 
+        from pccl_agent.serving.goal_queue import GoalQueue
         from pccl_msgs_py import contract
         from pccl_msgs_py.qos import STATUS_QOS
 
         self.ros = ros
-        self.reacher = reacher
-        self.validator = validator
-        self.settings = settings
         node = ros.node
         self.name = node.get_fully_qualified_name()
         self._result_pub = node.create_publisher(DiagnosticStatus, contract.REACH_RESULT_TOPIC,
                                                  STATUS_QOS)
+        self.queue = GoalQueue(reacher, validator, settings, self._publish, node.get_logger())
         self._goal_sub = node.create_subscription(PoseStamped, contract.GOAL_TOPIC,
                                                   self._on_goal, STATUS_QOS)
-        self._pending: collections.deque[_Goal] = collections.deque()
-        self._running: _Goal | None = None
-        self._preempt = False
 
-    # -- goals in ------------------------------------------------------------------------
     def _on_goal(self, msg: PoseStamped) -> None:
         from pccl_msgs_py.conversions import stamp_to_ns
 
-        stamp_ns = stamp_to_ns(msg.header.stamp)
-        frame = msg.header.frame_id
         p, o = msg.pose.position, msg.pose.orientation
-        check = self.validator.check(frame, [p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
-        if not check.ok:
-            self._reject(stamp_ns, frame, f"goal rejected, arm not moved: {check.reason}")
-            return
-        goal = _Goal(stamp_ns, frame, check.pose7)
-        if self.settings.goal_policy == "preempt":
-            while self._pending:
-                old = self._pending.popleft()
-                self._publish(result_status(
-                    old.stamp_ns, old.frame_id, "preempted",
-                    f"pre-empted by goal {stamp_ns} before it started", self.settings.epsilon,
-                    self.settings.max_steps, self.name))
-            self._pending.append(goal)
-            if self._running is not None:
-                self._preempt = True
-        elif len(self._pending) >= self.settings.queue_size:
-            self._reject(stamp_ns, frame, f"goal rejected, not attempted: queue full "
-                                          f"({self.settings.queue_size} goals waiting)")
-        else:
-            self._pending.append(goal)
+        self.queue.offer(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                         [p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
 
-    def _reject(self, stamp_ns: int, frame: str, message: str) -> None:
-        self.ros.node.get_logger().warning(f"goal {stamp_ns}: {message}")
-        self._publish(result_status(stamp_ns, frame, REJECTED, message, self.settings.epsilon,
-                                    self.settings.max_steps, self.name))
-
-    def _publish(self, status: DiagnosticStatus) -> None:
-        self._result_pub.publish(status)
+    def _publish(self, report: ReachReport) -> None:
+        self._result_pub.publish(result_message(report, self.name))
 
     def abandon_pending(self, reason: str) -> None:
-        """Answer every waiting goal with an ERROR result (the server cannot reach them)."""
-        while self._pending:
-            goal = self._pending.popleft()
-            self._publish(result_status(goal.stamp_ns, goal.frame_id, ARM_ERROR,
-                                        f"goal not attempted: {reason}", self.settings.epsilon,
-                                        self.settings.max_steps, self.name))
+        self.queue.abandon_pending(reason)
 
-    # -- reaching ------------------------------------------------------------------------
     def has_pending(self) -> bool:
-        return bool(self._pending)
+        return self.queue.has_pending()
 
     def run_next(self) -> None:
-        """Reach the oldest waiting goal (if any) and publish its result."""
-        from pccl_msgs_py.arm import ArmTimeoutError
-        from pccl_msgs_py.contract import ContractError
-
-        if not self._pending:
-            return
-        goal = self._running = self._pending.popleft()
-        self._preempt = False
-        s = self.settings
-        try:
-            out = self.reacher.reach(goal.pose7, s.epsilon, s.max_steps,
-                                     should_stop=lambda: self._preempt)
-        except (ArmTimeoutError, ContractError, RuntimeError) as exc:
-            if not self.ros.context.ok():
-                raise  # shut down (SIGINT/SIGTERM) while a step was in flight
-            self.ros.node.get_logger().error(f"goal {goal.stamp_ns}: arm failed: {exc}")
-            self._publish(result_status(goal.stamp_ns, goal.frame_id, ARM_ERROR,
-                                        f"arm failed during the reach: {exc}", s.epsilon,
-                                        s.max_steps, self.name))
-            return
-        finally:
-            self._running = None
-        if out.outcome == "reached":
-            message = f"reached within epsilon {s.epsilon:g} in {out.steps} steps"
-        elif out.outcome == "preempted":
-            message = f"pre-empted by a newer goal after {out.steps} steps"
-        else:
-            message = f"step budget of {s.max_steps} exhausted before reaching epsilon " \
-                      f"{s.epsilon:g}"
-        message += f" (position error {out.position_error:.4f} m, orientation error " \
-                   f"{out.orientation_error:.4f} rad)"
-        self.ros.node.get_logger().info(f"goal {goal.stamp_ns}: {message}")
-        self._publish(result_status(
-            goal.stamp_ns, goal.frame_id, out.outcome, message, s.epsilon, s.max_steps,
-            self.name, success=out.success, steps=out.steps,
-            position_error=out.position_error, orientation_error=out.orientation_error,
-            final_stamp_ns=out.final_state.stamp_ns,
-            final_joints=out.final_state.joint_positions,
-            start_joints=out.start_state.joint_positions))
+        self.queue.run_next(shutting_down=lambda: not self.ros.context.ok())
 
 
 def namespace_remap(ros_args: list[str]) -> str | None:
