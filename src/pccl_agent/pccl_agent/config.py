@@ -21,6 +21,7 @@ from pccl_agent.replay.her import ReplayConfig
 from pccl_agent.task.goals import GoalSamplerConfig
 from pccl_agent.task.reach import TaskConfig
 from pccl_curriculum.schedules import ScheduleConfig
+from pccl_msgs_py.coercion import FieldValueError, coerce_field
 
 TRANSPORTS = ("ros", "inproc")
 ARM_MODES = ("kinematic", "dynamic")
@@ -301,32 +302,10 @@ def _plain(value: Any) -> Any:
 
 
 def _coerce(section: str, name: str, value: Any, hint: Any) -> Any:
-    where = f"{section}.{name}"
-    origin = typing.get_origin(hint)
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where} must be a list, got {value!r}")
-        item = typing.get_args(hint)[0]
-        return tuple(_coerce(section, name, v, item) for v in value)
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where} must be true or false, got {value!r}")
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise ConfigError(f"{where} must be an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where} must be a number, got {value!r}")
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where} must be a string, got {value!r}")
-        return value
-    return value
+    try:
+        return coerce_field(f"{section}.{name}", value, hint)
+    except FieldValueError as exc:
+        raise ConfigError(str(exc)) from exc
 
 
 def apply_overrides(config: ExperimentConfig, overrides: dict[str, Any]) -> ExperimentConfig:

@@ -15,6 +15,8 @@ from typing import Any, TypeVar
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
+from pccl_msgs_py.coercion import FieldValueError, coerce_field
+
 T = TypeVar("T")
 
 
@@ -81,21 +83,10 @@ def declare_config(node: Node, config_cls: type[T], skip: tuple[str, ...] = ()) 
 
 
 def _coerce(name: str, raw: Any, hint: Any) -> Any:
-    origin = typing.get_origin(hint)
     try:
-        if origin is tuple:
-            return tuple(float(v) for v in raw)
-        if hint is float and isinstance(raw, (int, float)) and not isinstance(raw, bool):
-            return float(raw)
-        if hint is int and not isinstance(raw, bool):
-            return int(raw)
-        if hint is bool and isinstance(raw, bool):
-            return raw
-        if hint is str and isinstance(raw, str):
-            return raw
-    except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"parameter '{name}': {exc}") from exc
-    raise InvalidParameterError(f"parameter '{name}' must be {hint}, got {raw!r}")
+        return coerce_field(f"parameter '{name}'", raw, hint)
+    except FieldValueError as exc:
+        raise InvalidParameterError(str(exc)) from exc
 
 
 def describe_config(config_cls: type, title: str) -> str:
