@@ -21,9 +21,9 @@ Prints a markdown table: counts, how many of them local descent rescues, and the
 final position and orientation error; with the coupling, also how many goals lie on its
 first (discontinuous) branch and how many of those were reached, and how many failed
 reaches chattered across the branch boundary (crossed it twice or more) with how far
-wrist_1 lagged its coupled angle. This is how
-docs/benchmarks.md section 11 found that failures of the step-scaled policies are resting
-points 2-5 cm off the goal rather than slow convergence.
+wrist_1 lagged its coupled angle. Latest figures: docs/benchmarks.md, "Failure anatomy"
+(this is how the failures of the step-scaled policies were found to be resting points
+2-5 cm off the goal rather than slow convergence).
 
     .venv/bin/python benchmarks/diagnose_failures.py --checkpoint RUN_DIR --epsilon 0.02
 """
