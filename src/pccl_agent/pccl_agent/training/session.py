@@ -13,7 +13,7 @@ from pccl_agent.training.trainer import ScheduleEpsilon, Trainer, seeds_for
 from pccl_agent.transports.inprocess import inprocess_sim_config, make_inprocess_arm
 
 if TYPE_CHECKING:
-    from pccl_sim_bridge.sim_config import SimConfig
+    from pccl_agent.transports.inprocess import SimConfig
 
 logger = logging.getLogger(__name__)
 
