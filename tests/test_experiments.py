@@ -18,25 +18,35 @@ import pytest
 import yaml
 
 from pccl_agent.apps.train import build_parser, resolve_config
-from pccl_agent.research import experiments, recipes, report, run_records
-from pccl_agent.research.experiments import Grid, RunSpec, commands_for, is_complete, run_grid
+from pccl_agent.research import (
+    experiments,
+    figures,
+    grids,
+    recipes,
+    report,
+    run_records,
+    scheduler,
+)
+from pccl_agent.research.grids import Grid, RunSpec
+from pccl_agent.research.run_records import is_complete
+from pccl_agent.research.scheduler import commands_for, run_grid
 from pccl_agent.training.machine import cpu_model
 
 TINY = ("train.eval_goals=4", "train.checkpoint_every=1")
 
 
 def test_paper_grid_is_reward_by_method_by_seed_with_scaled_decay() -> None:
-    grid = experiments.paper_grid(seeds=3, epochs=300, eval_every=10)
+    grid = grids.paper_grid(seeds=3, epochs=300, eval_every=10)
     assert grid.name == "paper-300ep"
     assert len(grid.specs) == 2 * 2 * 3
     assert {(s.reward, s.curriculum) for s in grid.specs} == {
         ("dense", "none"), ("dense", "pccl"), ("sparse", "none"), ("sparse", "pccl")}
     assert len({s.name for s in grid.specs}) == len(grid.specs)  # one folder per run
-    assert experiments.paper_grid(10, 3000, 100).name == "paper"
+    assert grids.paper_grid(10, 3000, 100).name == "paper"
 
 
 def test_the_precise_recipe_grid_is_the_presets_rows_and_their_baselines() -> None:
-    grid = experiments.paper_grid(seeds=2, epochs=1500, eval_every=50, recipe="precise")
+    grid = grids.paper_grid(seeds=2, epochs=1500, eval_every=50, recipe="precise")
     # a revision of the recipe is its own grid, so no record of another revision meets it
     assert recipes.RECIPE_REVISIONS["precise"] == 2
     assert grid.name == "paper-precise-v2-1500ep"
@@ -47,7 +57,7 @@ def test_the_precise_recipe_grid_is_the_presets_rows_and_their_baselines() -> No
         assert (spec.reward, spec.curriculum, spec.sets) in recipes.ABLATIONS.values()
     assert {s.curriculum for s in grid.specs} == {"none", "pccl"}
     with pytest.raises(ValueError, match="unknown recipe"):
-        experiments.paper_grid(1, 10, 10, recipe="fastest")
+        grids.paper_grid(1, 10, 10, recipe="fastest")
 
 
 def test_recipe_is_refused_for_the_ablation_grid(capsys: pytest.CaptureFixture,
@@ -87,7 +97,7 @@ def test_run_spec_arguments_resolve_to_the_intended_config(
 def test_unknown_ablation_and_bad_counts_are_refused(capsys: pytest.CaptureFixture,
                                                      tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="unknown ablation"):
-        experiments.ablation_grid(1, 10, 10, ["no-such-row"])
+        grids.ablation_grid(1, 10, 10, ["no-such-row"])
     # a regression must not run a grid, nor touch the repository's records
     safe = ["--root", str(tmp_path), "--records", str(tmp_path / "records"), "--report", ""]
     assert experiments.main(["--seeds", "0", *safe]) == 2
@@ -97,7 +107,7 @@ def test_unknown_ablation_and_bad_counts_are_refused(capsys: pytest.CaptureFixtu
 
 
 def test_every_ablation_row_is_a_valid_config(tmp_path: Path) -> None:
-    for spec in experiments.ablation_grid(1, 30, 10).specs:
+    for spec in grids.ablation_grid(1, 30, 10).specs:
         resolve_config(build_parser().parse_args(spec.train_args(tmp_path / spec.name)))
 
 
@@ -123,7 +133,7 @@ def tiny_grid(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Grid, lis
     base = tmp_path_factory.mktemp("experiments")
     root = base / "runs"  # its records go to base / "records"
     grid = Grid("paper-2ep", [RunSpec(f"dense/{m}", "dense", c, 0, 2, 1, TINY)
-                              for m, c in experiments.METHODS.items()])
+                              for m, c in grids.METHODS.items()])
     failures = run_grid(grid, root, jobs=2, eval_episodes=4, records=base / "records")
     return root, grid, failures
 
@@ -142,9 +152,9 @@ def test_tiny_grid_trains_evaluates_and_is_not_redone(tiny_grid) -> None:
         assert provenance["spec"]["group"] == spec.group
         standin = json.loads((run / "eval_real_standin.json").read_text())
         assert standin["arm_mode"] == "dynamic"
-        assert standin["position_noise_std"] == experiments.REAL_ROBOT_STANDIN[
+        assert standin["position_noise_std"] == grids.REAL_ROBOT_STANDIN[
             "position_noise_std"]
-        assert standin["actuation_delay_s"] == experiments.REAL_ROBOT_STANDIN[
+        assert standin["actuation_delay_s"] == grids.REAL_ROBOT_STANDIN[
             "actuation_delay_s"]
         assert {r["epsilon"] for r in standin["results"]} == {0.01, 0.02, 0.05, 0.1}
         assert all(r["episodes"] == 4 for r in standin["results"])
@@ -166,13 +176,13 @@ def test_an_identical_finished_run_is_copied_not_retrained(tiny_grid, tmp_path: 
                                              spec.seed, spec.epochs, spec.eval_every,
                                              spec.sets)])
     source = copy / grid.name / spec.name
-    assert experiments.find_identical_run(other.specs[0], copy, eval_episodes=4) == source
+    assert scheduler.find_identical_run(other.specs[0], copy, eval_episodes=4) == source
     # more goals per evaluation, another seed or another config: not the same run
-    assert experiments.find_identical_run(other.specs[0], copy, eval_episodes=5) is None
+    assert scheduler.find_identical_run(other.specs[0], copy, eval_episodes=5) is None
     for changed in (RunSpec("x", "dense", "pccl", 1, 2, 1, TINY),
                     RunSpec("x", "dense", "pccl", 0, 2, 1, (*TINY, "ddpg.batch_size=64")),
                     RunSpec("x", "dense", "pccl", 0, 2, 2, TINY)):
-        assert experiments.find_identical_run(changed, copy, eval_episodes=4) is None
+        assert scheduler.find_identical_run(changed, copy, eval_episodes=4) is None
     assert run_grid(other, copy, jobs=1, eval_episodes=4) == []
     reused = copy / other.name / spec.name
     assert is_complete(reused)
@@ -185,7 +195,7 @@ def test_an_identical_finished_run_is_copied_not_retrained(tiny_grid, tmp_path: 
         "commit"]
     # a copy of the copy still names the run that trained it
     third = copy / "paper-third-2ep" / spec.name
-    experiments.adopt_run(reused, third, spec, copy)
+    scheduler.adopt_run(reused, third, spec, copy)
     assert json.loads((third / "provenance.json").read_text())["reused_from"] == \
         f"{grid.name}/{spec.name}"
     report.write_report(copy, tmp_path / "out")
@@ -261,7 +271,7 @@ def test_render_writes_fig1_of_a_trained_run(tiny_grid, tmp_path: Path) -> None:
     assert image.shape[1] > 2 * image.shape[0]  # panels side by side
     assert np.std(image[..., :3]) > 0.05  # not a blank canvas
     # the figure keeps the command that made it, and the report prints it
-    assert report.figure_command(out) == (
+    assert figures.figure_command(out) == (
         f"python -m pccl_agent.apps.render --checkpoint {root / grid.name / 'dense-pccl-s0'} "
         f"--out {out} --search 2 --size 160x120")
     # a run record (its exported policy, no training checkpoint) renders the same reach
@@ -377,12 +387,12 @@ def test_a_record_of_another_training_is_not_restored(tiny_grid, tmp_path: Path,
                                        s.eval_every, (*s.sets, "ddpg.batch_size=64"))
                                for s in grid.specs])
     fresh = tmp_path / "runs"
-    assert experiments.restore_grid_records(changed, fresh, records, eval_episodes=4) == []
+    assert scheduler.restore_grid_records(changed, fresh, records, eval_episodes=4) == []
     assert "training it afresh" in capsys.readouterr().out
     assert not fresh.exists()
     # nor one evaluated on another number of goals
-    assert experiments.restore_grid_records(grid, fresh, records, eval_episodes=5) == []
-    assert experiments.restore_grid_records(grid, fresh, records, eval_episodes=4) == [
+    assert scheduler.restore_grid_records(grid, fresh, records, eval_episodes=5) == []
+    assert scheduler.restore_grid_records(grid, fresh, records, eval_episodes=4) == [
         f"{grid.name}/{s.name}" for s in grid.specs]
     # the other training, once done, does not replace the record it was refused
     record = records / grid.name / grid.specs[0].name
@@ -391,7 +401,7 @@ def test_a_record_of_another_training_is_not_restored(tiny_grid, tmp_path: Path,
     subprocess.run(["cp", "-r", str(root / grid.name / grid.specs[0].name), str(other_run)],
                    check=True)
     (other_run / "metrics.csv").write_text("epoch\n0\n")
-    assert experiments.record_run(other_run, record).startswith("not recorded")
+    assert scheduler.record_run(other_run, record).startswith("not recorded")
     assert {p.name: p.read_bytes() for p in record.iterdir()} == before
 
 

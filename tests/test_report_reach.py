@@ -52,7 +52,7 @@ def test_the_table_counts_only_seeds_that_got_there() -> None:
 
 def test_the_headline_compares_pccl_with_the_baseline_per_reward() -> None:
     from pccl_agent.research.report import headline
-    from pccl_agent.research.run_stats import mean_std
+    from pccl_agent.research.statistics import mean_std
 
     def cell(success: list[float], steps: list[float]) -> dict:
         return {"seeds": list(range(len(success))), "e_m": 0.02,
@@ -70,8 +70,8 @@ def test_the_headline_compares_pccl_with_the_baseline_per_reward() -> None:
 
 
 def test_the_per_seed_table_pairs_seeds_both_methods_finished() -> None:
-    from pccl_agent.research.report import headline, per_seed_table, seed_tally
-    from pccl_agent.research.run_stats import mean_std
+    from pccl_agent.research.report import headline, per_seed_table
+    from pccl_agent.research.statistics import mean_std, seed_tally
 
     def cell(seeds: list[int], success: list[float]) -> dict:
         return {"seeds": seeds, "e_m": 0.05, "final_eval_success": mean_std(success),
@@ -92,7 +92,7 @@ def test_the_per_seed_table_pairs_seeds_both_methods_finished() -> None:
 
 
 def test_the_sign_test_is_exact() -> None:
-    from pccl_agent.research.report import sign_test_p
+    from pccl_agent.research.statistics import sign_test_p
 
     assert sign_test_p(9, 0) == 0.5 ** 9          # nine of nine: 1/512
     assert sign_test_p(4, 1) == 6 / 32            # C(5,4) + C(5,5) of 2^5

@@ -8,11 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from pccl_agent.research.experiments import paper_grid, parse_paper_grid_name
+from pccl_agent.research.grids import grid_recipe, paper_grid, parse_paper_grid_name
 from pccl_agent.research.recipes import RECIPE_REVISIONS, RECIPE_ROWS, RECIPES, recipe_sets
-from pccl_agent.research.report import _grid_order, _paper_grid_section, grid_recipe, headline
+from pccl_agent.research.report import _grid_order, _paper_grid_section, headline
 from pccl_agent.research.run_records import DEFAULT_RECORDS
-from pccl_agent.research.run_stats import Run, current_recipe, load_runs, mean_std
+from pccl_agent.research.run_stats import Run, current_recipe, load_runs
+from pccl_agent.research.statistics import mean_std
 
 REPO = Path(__file__).resolve().parents[1]
 

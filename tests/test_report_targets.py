@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pccl_agent.research.report import _precision_targets
-from pccl_agent.research.run_stats import mean_std
+from pccl_agent.research.statistics import mean_std
 
 
 def cell(rates: list[float], wall_s: float = 800.0, epochs: int = 1500) -> dict:

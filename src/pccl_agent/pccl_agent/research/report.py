@@ -16,12 +16,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
+from pccl_agent.config import PRESET_EPOCHS
+from pccl_agent.research import prose
+from pccl_agent.research.figures import figure_command, plot_fig3
+from pccl_agent.research.grids import METHOD_LABEL, grid_recipe, parse_paper_grid_name
+from pccl_agent.research.recipes import ABLATIONS, RECIPE_ROWS
 from pccl_agent.research.run_records import DEFAULT_RECORDS
 from pccl_agent.research.run_stats import (
     LADDER,
@@ -29,8 +33,13 @@ from pccl_agent.research.run_stats import (
     Run,
     cell_summary,
     current_recipe,
-    learning_curves,
     load_runs,
+)
+from pccl_agent.research.statistics import (
+    cells_em,
+    empty_replay_runs,
+    paired_seeds,
+    seed_tally,
 )
 from pccl_agent.training.machine import machine_facts
 
@@ -41,11 +50,11 @@ PAPER_TABLE_II_S = {("dense", "ddpg"): 22 * 3600 + 29 * 60 + 6, ("sparse", "ddpg
 PAPER_TABLE_III = {("dense", "ddpg"): (0.950, 0.950), ("sparse", "ddpg"): (0.000, 0.000),
                    ("dense", "pccl"): (0.982, 0.980), ("sparse", "pccl"): (0.715, 0.705)}
 """Table III of the paper: success (sim, real) of the final policies."""
-METHOD_LABEL = {"ddpg": "DDPG (fixed e_m)", "pccl": "PCCL-DDPG"}
 
 
 # -- formatting ----------------------------------------------------------------------------
 def fmt_ms(stats: dict[str, Any], digits: int = 3) -> str:
+    """A mean ± std over seeds (the mean alone for one seed, '-' for none) for a table cell."""
     if stats["mean"] is None:
         return "-"
     if len(stats["per_seed"]) == 1:
@@ -63,6 +72,7 @@ def fmt_count(stats: dict[str, Any]) -> str:
 
 
 def fmt_duration(seconds: float) -> str:
+    """Seconds as '1h02m03s', so hours-long trainings compare at a glance with the paper's."""
     seconds = round(seconds)
     return f"{seconds // 3600}h{seconds % 3600 // 60:02d}m{seconds % 60:02d}s"
 
@@ -83,60 +93,18 @@ def describe_resumes(resumes: list[dict[str, Any]] | None) -> str:
         for r in resumes)
 
 
-# -- figures -------------------------------------------------------------------------------
-def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str) -> None:
-    """Fig. 3: accumulated env steps and evaluation success vs epoch, dense and sparse."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
-    colors = {"ddpg": "tab:blue", "pccl": "tab:red"}
-    for col, reward in enumerate(("dense", "sparse")):
-        for row, (column, label) in enumerate((("env_steps", "accumulated env steps"),
-                                               ("eval_success", "evaluation success at e_m"))):
-            ax = axes[row][col]
-            for method in ("ddpg", "pccl"):
-                # finished runs only, as in the tables: a running one would cut the curves
-                runs = [r for r in by_cell.get((reward, method), []) if r.complete]
-                if not runs:
-                    continue
-                epochs, values = learning_curves(runs, column)
-                if not epochs:
-                    continue
-                v = np.asarray(values)
-                if column == "env_steps":  # the paper records it every 10 epochs
-                    keep = [i for i, e in enumerate(epochs) if e % 10 == 0] or list(
-                        range(len(epochs)))
-                    epochs, v = [epochs[i] for i in keep], v[keep]
-                mean, std = v.mean(axis=1), v.std(axis=1)
-                ax.plot(epochs, mean, color=colors[method],
-                        label=f"{METHOD_LABEL[method]} (n={v.shape[1]})")
-                ax.fill_between(epochs, mean - std, mean + std, color=colors[method],
-                                alpha=0.2, linewidth=0)
-                if method == "pccl":
-                    decay = int(runs[0].config["curriculum"]["decay_epochs"])
-                    ax.axvline(decay, color="grey", linestyle="--", linewidth=1)
-            ax.set_title(f"{label}, {reward} reward")
-            ax.set_xlabel("epoch")
-            ax.grid(alpha=0.3)
-            if column == "eval_success":
-                ax.set_ylim(-0.02, 1.02)
-            if ax.get_legend_handles_labels()[0]:
-                ax.legend(loc="best", fontsize=8)
-            else:
-                ax.text(0.5, 0.5, "no runs in this grid", ha="center", va="center",
-                        transform=ax.transAxes, color="grey")
-    fig.suptitle(title + "  (band: ± 1 std over seeds; dashed: curriculum reaches e_m)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-
-
 # -- markdown ------------------------------------------------------------------------------
 def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str], dict]:
+    """A paper grid's section (Fig. 3, Tables II and III, ladders, runs) and its summary.
+
+    Args:
+        name: The grid's folder name.
+        runs: The grid's runs, finished or not.
+        out: The report's folder, where the grid's Fig. 3 is drawn.
+
+    Returns:
+        The section's markdown lines, and the grid's entry of summary.json.
+    """
     by_cell: dict[tuple[str, str], list[Run]] = {}
     for r in runs:
         reward, method = r.group.split("/")
@@ -151,29 +119,20 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     lines = [f"## Grid `{name}`", ""]
     recipe = {r.reward: r.provenance["spec"]["sets"] for r in runs}
     if any(recipe.values()):
-        lines += ["**Not the paper's recipe**: every run of this grid, baseline and PCCL alike, "
-                  "trains with " + "; ".join(
-                      f"{reward}: {', '.join(sets) or '(paper recipe)'}"
-                      for reward, sets in sorted(recipe.items())) + ". The paper's question "
-                  "(does the curriculum beat DDPG at the fixed final precision?) asked of a "
-                  "recipe that learns to it.", ""]
+        lines += [prose.paragraph("not_paper_recipe", recipes="; ".join(
+            f"{reward}: {', '.join(sets) or '(paper recipe)'}"
+            for reward, sets in sorted(recipe.items()))), ""]
     recipe, earlier = grid_recipe(name)
     if earlier:
-        lines += [f"**An earlier revision of the `{recipe}` recipe**, kept as it was recorded: "
-                  f"`train --preset {recipe}` and `experiments --recipe {recipe}` no longer "
-                  "train exactly these settings (`recipes.RECIPE_REVISIONS` says what "
-                  "changed).", ""]
+        lines += [prose.paragraph("earlier_revision", recipe=recipe), ""]
     elif recipe not in (None, "paper") and current_recipe(runs) == recipe:
-        from pccl_agent.config import PRESET_EPOCHS
-
         lines += [f"These are the settings `train --preset {recipe}` trains with"
                   + ("" if epochs == PRESET_EPOCHS else
                      f", run for {epochs} epochs instead of its {PRESET_EPOCHS}") + ".", ""]
     if shortened:
-        lines += [f"**Shortened protocol: {epochs} epochs, not the paper's 3000**, with the "
-                  f"curriculum's decay length scaled by {epochs}/3000 (dense "
-                  f"{round(1000 * epochs / 3000)}, sparse {round(2500 * epochs / 3000)} epochs)."
-                  " Compare its shape with the paper, not its end point.", ""]
+        lines += [prose.paragraph("shortened", epochs=epochs,
+                                  dense_decay=round(1000 * epochs / 3000),
+                                  sparse_decay=round(2500 * epochs / 3000)), ""]
     lines += [f"![Fig. 3, {name}]({fig.name})", "",
               "### Table II: total training wall time", "",
               "| method | dense (here) | sparse (here) | dense (paper) | sparse (paper) |",
@@ -187,16 +146,11 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
         paper = [fmt_duration(PAPER_TABLE_II_S[(r, method)]) for r in ("dense", "sparse")]
         lines.append(f"| {METHOD_LABEL[method]} | {here[0]} | {here[1]} | {paper[0]} | "
                      f"{paper[1]} |")
-    lines += ["", "Each run's own wall time, with whatever else shared its machine's cores "
-              "then (the other run of its pair, test sessions): it moves by up to ~2x with "
-              "that load, so it "
-              "ranks methods only as far as docs/benchmarks.md's idle-machine figures agree; "
-              "env steps (Fig. 3) do not depend on the load.", ""]
+    lines += ["", prose.paragraph("table_ii_load"), ""]
     machines = sorted({m for c in cells.values() for m in c["machines"]} - {"not recorded"})
     if len(machines) > 1:
-        lines += [f"**These runs trained on {len(machines)} machines** ("
-                  + "; ".join(machines) + ", see the runs table): wall times compare only "
-                  "between runs of one machine.", ""]
+        lines += [prose.paragraph("machines", count=len(machines),
+                                  machines="; ".join(machines)), ""]
     lines += reach_table(cells)
     lines += ["### Table III: success of the final policies at e_m (100 fresh goals)", "",
               "| method | dense sim | dense stand-in | sparse sim | sparse stand-in | "
@@ -212,9 +166,7 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
             sim, real = PAPER_TABLE_III[(reward, method)]
             row.append(f"{sim:.3f} / {real:.3f}")
         lines.append("| " + " | ".join(row) + " |")
-    lines += ["", "'sim' is the kinematic arm the policies trained on; 'stand-in' is the "
-              "dynamic arm with sensor noise and actuation latency (see below), our stand-in "
-              "for the paper's real UR5e. **It is not a real robot.**", ""]
+    lines += ["", prose.paragraph("table_iii_standin"), ""]
     lines += per_seed_table(cells)
     lines += ladder_table(cells, "Precision ladder (kinematic arm)", "kinematic")
     lines += ladder_table(cells, "Precision ladder (stand-in arm)", "standin")
@@ -224,55 +176,6 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     lines += runs_table(cells)
     return lines, {"kind": "paper", "epochs": epochs, "shortened": shortened,
                    "recipe": recipe, "earlier_revision": earlier, "cells": cells}
-
-
-def grid_recipe(name: str) -> tuple[str | None, bool]:
-    """The recipe a paper grid's name says it trained (None for a name ``paper_grid`` does
-    not write), and whether that is an earlier revision of the recipe than the code's."""
-    from pccl_agent.research.experiments import parse_paper_grid_name
-    from pccl_agent.research.recipes import RECIPE_REVISIONS
-
-    parsed = parse_paper_grid_name(name)
-    if parsed is None:
-        return None, False
-    recipe, revision, _ = parsed
-    return recipe, revision < RECIPE_REVISIONS.get(recipe, 1)
-
-
-def empty_replay_runs(cell: dict[str, Any]) -> list[str]:
-    """The run folders of a cell that went on from an empty replay buffer after a resume."""
-    return [r["folder"] for r in cell.get("runs", [])
-            if any(not x.get("replay_restored") for x in r.get("resumes") or [])]
-
-
-def paired_seeds(ddpg: dict[str, Any], pccl: dict[str, Any]) -> list[tuple[int, float, float]]:
-    """(seed, DDPG success, PCCL success) at e_m for every seed both cells finished: a seed
-    fixes the evaluation goals, so the pair is the like-for-like comparison."""
-    baseline = dict(zip(ddpg["seeds"], ddpg["final_eval_success"]["per_seed"], strict=True))
-    return [(seed, baseline[seed], rate) for seed, rate in
-            zip(pccl["seeds"], pccl["final_eval_success"]["per_seed"], strict=True)
-            if seed in baseline]
-
-
-def sign_test_p(ahead: int, behind: int) -> float:
-    """One-sided exact sign test: the chance of PCCL being ahead on ``ahead`` or more of the
-    ``ahead + behind`` untied seeds if, per seed, either method were as likely to lead."""
-    untied = ahead + behind
-    return sum(math.comb(untied, k) for k in range(ahead, untied + 1)) / 2 ** untied
-
-
-def seed_tally(pairs: list[tuple[int, float, float]]) -> str:
-    """'ahead on 7, level on 1, behind on 1 of 9 seeds (sign test p = 0.035)': PCCL against
-    DDPG, seed by seed (success counts over 100 goals, so 'level' is equal counts). The sign
-    test asks only whether PCCL leads more often than chance, not by how much."""
-    ahead = sum(round(p * 100) > round(d * 100) for _, d, p in pairs)
-    behind = sum(round(p * 100) < round(d * 100) for _, d, p in pairs)
-    counts = {"ahead": ahead, "level": len(pairs) - ahead - behind, "behind": behind}
-    parts = [f"{word} on {n}" for word, n in counts.items() if n] or ["ahead on 0"]
-    tally = ", ".join(parts) + f" of {len(pairs)} seeds"
-    if ahead + behind:
-        tally += f" (one-sided sign test p = {sign_test_p(ahead, behind):.2g})"
-    return tally
 
 
 def per_seed_table(cells: dict[str, dict]) -> list[str]:
@@ -357,11 +260,6 @@ def paper_claims(name: str, cells: dict[str, dict]) -> list[str]:
             + "; ".join(parts) + "."]
 
 
-def cells_em(cells: dict[str, dict]) -> float:
-    """The final precision of a grid's runs (one per grid: its recipe's)."""
-    return next(c["e_m"] for c in cells.values() if c["seeds"])
-
-
 def reach_table(cells: dict[str, dict]) -> list[str]:
     """Epochs, env steps and wall time until the first evaluation at or above each of
     ``REACH_THRESHOLDS``, per method and reward, over the seeds that got there."""
@@ -385,9 +283,7 @@ def reach_table(cells: dict[str, dict]) -> list[str]:
                     f" ± {fmt_duration(wall['std'])}" if len(wall["per_seed"]) > 1 else "")
                 lines.append(f"{head} {fmt_ms(reach['epoch'], 0)} | "
                              f"{fmt_count(reach['env_steps'])} | {wall_text} |")
-    return [*lines, "", "Evaluations every `train.eval_every` epochs on the run's 100 fixed "
-            "evaluation goals; means over the seeds that got there; the wall time is the "
-            "run's own (see above for the load).", ""]
+    return [*lines, "", prose.paragraph("reach_note"), ""]
 
 
 def runs_table(cells: dict[str, dict]) -> list[str]:
@@ -403,18 +299,14 @@ def runs_table(cells: dict[str, dict]) -> list[str]:
             lines.append(f"| {name} | {r['folder']}{copied} | {r['seed']} | {r['epochs']} | "
                          f"{r['commit'][:10]} | {r['machine']} | "
                          f"{describe_resumes(r.get('resumes'))} |")
-    return [*lines, "", "A run resumed with its replay restored ends exactly as the unbroken "
-            "run would have; one resumed with an **empty replay** went on learning from an "
-            "empty buffer, so it is not the run its seed gives from scratch. "
-            "*not recorded*: trained before runs kept a resume history.", "",
-            "</details>", ""]
+    return [*lines, "", prose.paragraph("runs_note"), "", "</details>", ""]
 
 
 def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:
+    """Success at every precision of the ladder per group, on the ``which`` arm
+    ('kinematic' or 'standin'): how precise each policy is, not only whether it meets e_m."""
     head = " | ".join(f"{e:g}" for e in LADDER)
-    lines = [f"### {title}", "",
-             "Success at each precision (position m and orientation rad both), and the median "
-             "final errors at e_m:", "",
+    lines = [f"### {title}", "", prose.paragraph("ladder_intro"), "",
              f"| run group | seeds | {head} | median pos err m | median orient err rad |",
              "|---|---|" + "---|" * len(LADDER) + "---|---|"]
     for name, c in cells.items():
@@ -427,7 +319,7 @@ def ladder_table(cells: dict[str, dict], title: str, which: str) -> list[str]:
 
 PRECISION_TARGETS = {"dense": 0.99, "sparse": 0.95}
 """Success at 2 cm / 0.02 rad asked of the best recipe per reward (the precise-reaching
-issue), within the paper's 3000 epochs and 30 minutes of training here."""
+target), within the paper's 3000 epochs and 30 minutes of training here."""
 TARGET_RUNG = "0.02"
 TARGET_WALL_S = 30 * 60
 
@@ -457,9 +349,8 @@ def _precision_targets(cells: dict[str, dict], rewards: dict[str, str]) -> list[
 
 
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
-    from pccl_agent.config import PRESET_EPOCHS
-    from pccl_agent.research.recipes import ABLATIONS, RECIPE_ROWS
-
+    """An ablation grid's section (one row per changed config, the precision targets) and
+    its summary.json entry, rows in the runner's order so tables line up across grids."""
     groups: dict[str, list[Run]] = {}
     for r in runs:
         groups.setdefault(r.group, []).append(r)
@@ -485,10 +376,7 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
                      f"| {len(c['seeds'])} | {rungs} | "
                      f"{fmt_ms(c['median_pos_err_kinematic'], 3)} | "
                      f"{fmt_duration(c['wall_s']['mean'])} | {c['env_steps']['mean']:,.0f} |")
-    lines += ["", "Success on the kinematic arm, 100 fresh goals per precision. Wall time is "
-              "each run's own, measured while other runs and test sessions shared the two "
-              "cores, so it moves by up to ~2x with the load; compare learning by the ladder "
-              "and env steps, and costs by `docs/benchmarks.md`.", ""]
+    lines += ["", prose.paragraph("ablation_load"), ""]
     lines += _precision_targets(cells, {g: groups[g][0].reward for g in cells})
     presets = [f"`train --preset {preset}` is the row `{row}` for {reward} reward at "
                f"{PRESET_EPOCHS} epochs"
@@ -500,35 +388,9 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
     return lines, {"kind": "ablations", "epochs": epochs, "cells": cells}
 
 
-DIFFERENCES = """## Where we differ from the paper, and the choices it leaves open
-
-- **Simulator.** MuJoCo 4 (kinematic arm for training: joints go exactly where commanded)
-  instead of Gazebo; the dynamic mode (PD servos with gravity compensation, moves timed by the
-  UR5e's velocity and a 25 rad/s^2 acceleration limit, settling to 1e-3 rad) is used for the
-  stand-in column. The 'real' column of the paper's Table III has no equivalent here.
-- **Stand-in for the real robot**: dynamic arm, Gaussian noise of 0.002 rad on every reported
-  joint angle, 50 ms actuation dead time per command (`experiments.REAL_ROBOT_STANDIN`).
-- **e_m** (final precision) is not stated in the paper: 0.05 (m and rad), FetchReach's
-  threshold. Every policy is also reported on the ladder 0.01/0.02/0.05/0.10.
-- **Orientation distance**: the geodesic angle between the two orientations (rad); the paper
-  says only "Euler angles". `task.orientation_distance=euler` gives the wrapped RPY norm.
-- **Goal sampling**: uniform joint angles in `goals.sampling_lower/upper` (the defaults in
-  `pccl_agent.task.goals`), wrist_1 coupled as in the paper's action equation, poses
-  whose forearm, wrists or tool come within 5 cm of the table refused.
-- **Exploration**: a uniform random action with probability 0.3, otherwise the policy plus
-  N(0, 0.1) (Table I names "epsilon-greedy" without values).
-- **Evaluation**: 100 goals from a seed stream disjoint from training's, the same goals for
-  every evaluation of a run; the final evaluation is a fresh `evaluate` of the last checkpoint.
-- **Wall time** is that of the machine each run trained on (its grid's runs table), with two
-  runs sharing its two cores (one each).
-"""
-
-
 def _grid_order(path: Path) -> tuple[int, int, int, str]:
     """Paper grids first, the longest first (the full one before shortened ones), a recipe's
     latest revision before its earlier ones, then the ablations."""
-    from pccl_agent.research.experiments import parse_paper_grid_name
-
     parsed = parse_paper_grid_name(path.name)
     if parsed is None:
         return (1, 0, 0, path.name)
@@ -537,24 +399,9 @@ def _grid_order(path: Path) -> tuple[int, int, int, str]:
 
 
 def _report_command(root: Path, records: Path | None, out: Path) -> str:
+    """The command that rebuilds this report, so the report says how it was made."""
     where = f" --records {records}" if records is not None else " --records ''"
     return f"python -m pccl_agent.research.report --root {root}{where} --out {out}"
-
-
-FIGURE_COMMAND_KEY = "Comment"
-"""The PNG text chunk where ``render`` keeps the command that made a figure."""
-
-
-def figure_command(png: Path) -> str | None:
-    """The command ``render`` wrote into ``png``, or None (an older or foreign figure)."""
-    from PIL import Image  # matplotlib's own dependency
-
-    try:
-        with Image.open(png) as image:
-            command = getattr(image, "text", {}).get(FIGURE_COMMAND_KEY)
-    except OSError:
-        return None
-    return command if isinstance(command, str) and command.startswith("python -m ") else None
 
 
 def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
@@ -566,25 +413,19 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
              for p in base.iterdir() if p.is_dir() and not p.name.startswith(".")}
     grids = sorted((root / name for name in names), key=_grid_order)
     machine = machine_facts()
+    from_records = "" if records is None else \
+        " " + prose.paragraph("from_records", records=records)
+    others = ", ".join(f"{k} {v}" for k, v in machine.items()
+                       if k not in ("cpu", "cores", "python"))
     lines = ["# Results: reproducing PCCL (Fig. 3, Tables II and III) and going beyond", "",
-             f"Generated {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by "
-             f"`{_report_command(root, records, out)}` from the run folders that "
-             "`python -m pccl_agent.research.experiments` wrote"
-             + (f" and, for runs without one here, their committed records in `{records}`"
-                if records is not None else "") +
-             ". Every number below is read from those runs; nothing is typed in by hand "
-             "except the paper's own numbers.", "",
-             f"Report made on: {machine['cpu']}, {machine['cores']} cores, Python "
-             f"{machine['python']}, " + ", ".join(f"{k} {v}" for k, v in machine.items()
-                                                   if k not in ("cpu", "cores", "python"))
-             + ". The machine each run trained on is in its grid's runs table.", ""]
+             prose.paragraph("generated",
+                             generated=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                             command=_report_command(root, records, out),
+                             from_records=from_records), "",
+             prose.paragraph("machine", cpu=machine["cpu"], cores=machine["cores"],
+                             python=machine["python"], others=others), ""]
     if records is not None:
-        lines += ["Each recorded run's final policy is committed with its record "
-                  f"(`{records}/<grid>/<run>/policy.pt`): "
-                  "`python -m pccl_agent.research.run_records "
-                  f"--verify {records}/<grid>/<run>` evaluates it again with the recorded "
-                  "settings and says whether every success count below comes out the same.",
-                  ""]
+        lines += [prose.paragraph("recorded_policies", records=records), ""]
     summary: dict[str, Any] = {"generated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ",
                                                                time.gmtime()),
                                "machine": machine, "ladder": list(LADDER), "grids": {}}
@@ -605,9 +446,7 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
         sections += section
         summary["grids"][grid.name] = data
     if headlines:
-        lines += ["## In short", "", *headlines, "",
-                  "Each grid's section below has its recipe, epochs, seeds and the runs behind "
-                  "these numbers.", ""]
+        lines += ["## In short", "", *headlines, "", prose.paragraph("in_short"), ""]
     lines += sections
     # fig1.png first, then the others (e.g. fig1-precise.png) by name.
     figures = sorted(out.glob("fig1*.png"), key=lambda f: (f.name != "fig1.png", f.name))
@@ -617,26 +456,16 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
             lines += [f"![Fig. 1]({figure.name})", ""]
             if command := figure_command(figure):
                 lines += [f"`{figure.name}`: `{command}`", ""]
-        lines += ["Made by `python -m pccl_agent.apps.render --checkpoint <run folder or record> "
-                  f"--out {out}/fig1.png` (or another `fig1*.png`; MuJoCo offscreen, EGL): the "
-                  "initial pose, two intermediate steps and the final step of the greedy "
-                  "policy; each caption names the run, the goal and the final error. A "
-                  "record's committed policy renders on a fresh clone.", ""]
+        lines += [prose.paragraph("fig1_made_by", out=out), ""]
     if not summary["grids"]:
-        lines += [f"No experiment runs under `{root}` yet: run `make experiments`.", ""]
+        lines += [prose.paragraph("no_runs", root=root), ""]
     snapshots = sorted((d for d in out.iterdir() if (d / "README.md").exists()), reverse=True)
     if snapshots:
-        lines += ["## Earlier reports", "",
-                  "Kept as they were generated; their run folders are gone (see each one's "
-                  "first lines), so they are not rebuilt here:", "",
+        lines += ["## Earlier reports", "", prose.paragraph("earlier_reports"), "",
                   *(f"- [`{d.name}/`]({d.name}/README.md)" for d in snapshots), ""]
-    lines += [DIFFERENCES, "## Regenerate", "",
-              "```", "make experiments                 # the full grid (resumable)",
-              "python -m pccl_agent.research.experiments --quick    # ~10 min first look",
-              "python -m pccl_agent.research.experiments --recipe precise --seeds 5"
-              "   # the grid on "
-              "the precise preset",
-              _report_command(root, records, out), "```", ""]
+    lines += [*prose.block("differences"), "",
+              *prose.block("regenerate", report_command=_report_command(root, records, out)),
+              ""]
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     readme = out / "README.md"
     readme.write_text("\n".join(lines))
@@ -644,6 +473,14 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Write the report from the arguments' run folders and records.
+
+    Args:
+        argv: The arguments; None for the process's own.
+
+    Returns:
+        The exit status: 0 when written, 2 with neither run folders nor records.
+    """
     p = argparse.ArgumentParser(prog="report", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--root", default="runs/experiments", help="the experiments' run folders")

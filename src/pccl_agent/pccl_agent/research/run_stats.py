@@ -1,5 +1,5 @@
 """Runs as measured: the run folders ``experiments`` wrote and their committed records
-(``run_records``) read back, and the statistics of a group of them that the results report
+(``run_records``) read back, and the summary of a group of them that the results report
 and its summary.json show (``report`` turns these into markdown and figures).
 
 ``python -m pccl_agent.research.run_stats RUN...``
@@ -11,7 +11,6 @@ import csv
 import io
 import json
 import math
-import statistics
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ import yaml
 
 from pccl_agent.apps.evaluate import DEFAULT_LADDER as LADDER
 from pccl_agent.research.run_records import EVAL_FILES, read_metrics_text
+from pccl_agent.research.statistics import mean_std
 
 
 @dataclass
@@ -92,12 +92,6 @@ def load_runs(grid_dir: Path, records_dir: Path | None = None) -> list[Run]:
     paths = {**runs_in(records_dir), **runs_in(grid_dir)}  # a run folder wins over a record
     runs = [_load_run(paths[name]) for name in sorted(paths)]
     return [run for run in runs if run is not None]
-
-
-def mean_std(values: list[float]) -> dict[str, Any]:
-    return {"mean": statistics.fmean(values) if values else None,
-            "std": statistics.pstdev(values) if len(values) > 1 else 0.0 if values else None,
-            "per_seed": values}
 
 
 REACH_THRESHOLDS = (0.25, 0.9)
