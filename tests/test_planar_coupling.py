@@ -103,7 +103,7 @@ def test_the_paper_rule_stays_the_default() -> None:
 
 
 def test_planar_increment_brings_wrist_1_onto_the_rule() -> None:
-    task = ReachTask(TaskConfig(wrist_coupling_rule="planar", wrist_catch_up="full"))
+    task = ReachTask(TaskConfig(wrist_coupling_rule="planar"))
     q = np.array([0.3, -PI + 0.1, 2.0, 0.0, 0.1, 0.2])  # on the paper's first branch
     assert on_first_branch(q)
     q[3] = planar_wrist_1(q[1], q[2])
@@ -113,7 +113,7 @@ def test_planar_increment_brings_wrist_1_onto_the_rule() -> None:
     assert target[1] + target[2] + target[3] == pytest.approx(0.0, abs=1e-12)
     # The paper's rule, from its own wrist_1 there, keeps wrist_1 = -pi - shoulder_lift:
     # 0.88 rad off the planar angle at the target.
-    paper = ReachTask(TaskConfig(wrist_catch_up="full"))
+    paper = ReachTask(TaskConfig())
     q_paper = q.copy()
     q_paper[3] = paper_wrist_1(q[1], q[2])
     paper_target = q_paper + paper.action_to_increment(action, q_paper)
@@ -123,10 +123,9 @@ def test_planar_increment_brings_wrist_1_onto_the_rule() -> None:
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.floats(-5, 5, allow_nan=False), min_size=6, max_size=6),
-       st.lists(st.floats(-3.0, 3.0, allow_nan=False), min_size=6, max_size=6),
-       st.sampled_from(["step", "full"]))
-def test_planar_increments_never_exceed_one_step(action, joints, catch_up) -> None:
-    task = ReachTask(TaskConfig(wrist_coupling_rule="planar", wrist_catch_up=catch_up))
+       st.lists(st.floats(-3.0, 3.0, allow_nan=False), min_size=6, max_size=6))
+def test_planar_increments_never_exceed_one_step(action, joints) -> None:
+    task = ReachTask(TaskConfig(wrist_coupling_rule="planar"))
     increment = task.action_to_increment(np.array(action), np.array(joints))
     assert np.all(np.abs(increment) <= MAX_STEP_RAD + 1e-12)
 
@@ -149,14 +148,6 @@ def test_an_unknown_rule_is_refused(section: str) -> None:
     cfg = ExperimentConfig()
     getattr(cfg, section).wrist_coupling_rule = "curvy"
     with pytest.raises(ConfigError, match=f"{section}: wrist_coupling_rule must be one of"):
-        cfg.validate()
-
-
-def test_first_branch_goals_need_the_paper_rule() -> None:
-    cfg = ExperimentConfig()
-    cfg.task.wrist_coupling_rule = cfg.goals.wrist_coupling_rule = "planar"
-    cfg.train.first_branch_goal_fraction = 0.2
-    with pytest.raises(ConfigError, match="only the paper's coupling has a first branch"):
         cfg.validate()
 
 

@@ -191,25 +191,12 @@ def test_coupling_sets_wrist_1_from_shoulder_lift_and_elbow() -> None:
                                action[[0, 1, 2, 4, 5]] * MAX_STEP_RAD)
 
 
-def test_action_power_keeps_full_steps_and_refines_small_actions() -> None:
-    task = ReachTask(TaskConfig(wrist_coupling=False, action_power=3.0))
-    action = np.array([1.0, -1.0, 0.5, -0.1, 0.0, 2.0])
-    increment = task.action_to_increment(action, np.zeros(6))
-    np.testing.assert_allclose(
-        increment, np.array([1.0, -1.0, 0.125, -0.001, 0.0, 1.0]) * MAX_STEP_RAD, atol=1e-15)
-    linear = ReachTask(TaskConfig(wrist_coupling=False))
-    np.testing.assert_allclose(linear.action_to_increment(action, np.zeros(6)),
-                               np.clip(action, -1, 1) * MAX_STEP_RAD)
-
-
 def test_invalid_task_config_names_the_field() -> None:
     for kwargs, name in (({"reward": "shaped"}, "reward"),
                          ({"encoding": "euler"}, "encoding"),
                          ({"position_weight": 0.7}, "position_weight"),
                          ({"max_steps": 0}, "max_steps"),
-                         ({"action_scale": 1.0}, "action_scale"),
-                         ({"action_power": 0.5}, "action_power"),
-                         ({"action_power": float("nan")}, "action_power")):
+                         ({"action_scale": 1.0}, "action_scale")):
         with pytest.raises(ValueError, match=name):
             ReachTask(TaskConfig(**kwargs))
 
@@ -340,40 +327,9 @@ def test_goal_distance_increments_never_exceed_the_scaled_step(action, offset, a
     assert np.all(np.abs(increment) <= scale + 1e-12)
 
 
-def test_full_wrist_catch_up_follows_the_coupling_at_the_full_step_near_the_goal() -> None:
-    """Crossing into the coupling's first branch moves wrist_1's target by
-    |pi/2 + shoulder_lift|; 'step' catches up at the (small) scaled step, 'full' at pi/6,
-    while the driven joints keep the scaled step either way."""
-    goal = pose7([0.3, 0.2, 0.4])
-    tool = pose7([0.31, 0.2, 0.4])  # 1 cm off: a scale of 0.25 * 0.01 rad
-    lift = -0.8
-    elbow = np.pi - abs(np.pi / 2 + lift) - 1e-3  # 1 mrad inside the 'otherwise' branch
-    joints = np.array([0.0, lift, elbow, -lift - elbow, 0.0, 0.0])
-    action = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # elbow up across the boundary
-    out = {}
-    for mode in ("step", "full"):
-        task = ReachTask(TaskConfig(step_scaling="goal_distance", step_gain=0.25,
-                                    min_step=1e-3, wrist_catch_up=mode))
-        scale = task.step_scale(tool, goal)
-        increment = task.action_to_increment(action, joints, tool, goal)
-        assert increment[2] == pytest.approx(scale)  # the driven joint: scaled either way
-        assert abs(np.pi / 2 + lift) + elbow + scale >= np.pi  # this step crosses
-        gap = paper_wrist_1(lift, elbow + scale) - joints[3]
-        assert gap == pytest.approx(-abs(np.pi / 2 + lift) - 1e-3)  # the coupling's jump
-        out[mode] = (increment[3], gap, scale)
-    step_inc, gap, scale = out["step"]
-    assert step_inc == pytest.approx(-scale) and scale < 0.01  # the wrist lags the jump
-    full_inc, gap, _ = out["full"]
-    assert full_inc == pytest.approx(max(gap, -MAX_STEP_RAD))  # pi/6 closer at once
-    fixed = ReachTask(TaskConfig(wrist_catch_up="full"))  # fixed scaling: the same as 'step'
-    np.testing.assert_array_equal(fixed.action_to_increment(action, joints),
-                                  ReachTask().action_to_increment(action, joints))
-
-
 @pytest.mark.parametrize("field, value", [("step_scaling", "adaptive"), ("step_gain", 0.0),
                                           ("step_gain", float("nan")), ("min_step", 0.0),
-                                          ("min_step", 1.0), ("goal_error_units", "metres"),
-                                          ("wrist_catch_up", "instant")])
+                                          ("min_step", 1.0), ("goal_error_units", "metres")])
 def test_invalid_step_scaling_fields_are_named(field: str, value) -> None:
     with pytest.raises(ValueError, match=field):
         TaskConfig(**{field: value}).validate()

@@ -165,12 +165,6 @@ class TrainConfig:
     most one step each, which are not transitions. Evaluation always starts at the initial
     pose (the paper's). 0 = the paper's fixed start. The moves are straight joint-space
     lines that do not avoid the table: meant for simulated arms."""
-    retry_failed_goal_fraction: float = 0.0
-    """Share of training episodes that retry a goal an earlier training episode failed
-    instead of drawing a fresh one: a retried goal leaves the list and goes back in if it
-    fails again; the newest RETRY_CAPACITY (1000) failures are kept. Aims the experience at
-    the goals the policy cannot reach yet (measured: the coupling's first-branch goals).
-    Evaluation goals are never retried. 0 = the paper's fresh goals."""
     lockstep_busy_poll_s: float = 0.002
     """ros transport: how long the agent polls for the arm's answer to a step before it
     blocks (pccl_agent.transports.lockstep).
@@ -183,13 +177,6 @@ class TrainConfig:
     Measured on a 2-vCPU VM: one A/B pair 31 % faster, three later interleaved pairs no
     difference (docs/benchmarks.md); off by default: on a shared machine it fights the
     scheduler for other work."""
-    first_branch_goal_fraction: float = 0.0
-    """Share of training goals drawn from the wrist coupling's first branch
-    (goal_sampler.on_first_branch: the elbow folded past pi/2 with the upper arm near
-    horizontal, ~4-5 % of fresh goals), by rejection from the same box, on their own
-    random stream. Measured: those goals are most of what the precise preset still misses.
-    Evaluation goals are never biased. 0 = the paper's goal distribution; needs the
-    coupling (goals.wrist_coupling)."""
     max_node_restarts: int = 3
     """ros transport with spawned nodes: restarts of a crashed sim/curriculum node."""
     spawn_nodes: bool = True
@@ -211,12 +198,6 @@ class TrainConfig:
         if self.arm_recovery_timeout_s < 0 or not math.isfinite(self.arm_recovery_timeout_s):
             raise ValueError(f"arm_recovery_timeout_s must be >= 0, got "
                              f"{self.arm_recovery_timeout_s}")
-        if not 0.0 <= self.retry_failed_goal_fraction <= 1.0:  # also refuses NaN
-            raise ValueError(f"retry_failed_goal_fraction must be in [0, 1], got "
-                             f"{self.retry_failed_goal_fraction}")
-        if not 0.0 <= self.first_branch_goal_fraction <= 1.0:  # also refuses NaN
-            raise ValueError(f"first_branch_goal_fraction must be in [0, 1], got "
-                             f"{self.first_branch_goal_fraction}")
         if not 0.0 <= self.random_start_fraction <= 1.0:  # also refuses NaN
             raise ValueError(f"random_start_fraction must be in [0, 1], got "
                              f"{self.random_start_fraction}")
@@ -267,11 +248,6 @@ class ExperimentConfig:
             raise ConfigError(f"task.wrist_coupling_rule '{self.task.wrist_coupling_rule}' and "
                               f"goals.wrist_coupling_rule '{self.goals.wrist_coupling_rule}' "
                               "differ: the arm could not reach its own goals (set both)")
-        if self.train.first_branch_goal_fraction > 0 and not (
-                self.goals.wrist_coupling and self.goals.wrist_coupling_rule == "paper"):
-            raise ConfigError("train.first_branch_goal_fraction needs goals.wrist_coupling "
-                              "with goals.wrist_coupling_rule 'paper': only the paper's "
-                              "coupling has a first branch")
         if self.task.step_scaling == "goal_distance" and self.replay.her_strategy != "none":
             raise ConfigError("task.step_scaling 'goal_distance' cannot be combined with "
                               f"replay.her_strategy '{self.replay.her_strategy}': the step an "
@@ -308,6 +284,29 @@ def _coerce(section: str, name: str, value: Any, hint: Any) -> Any:
         raise ConfigError(str(exc)) from exc
 
 
+RETIRED_AT = "0e9973e"
+"""The last commit whose code has the retired options below (``git checkout`` it to rerun
+the ablation rows that set them; their results stay in the committed records)."""
+RETIRED_OPTIONS: dict[str, tuple[Any, str]] = {
+    "train.retry_failed_goal_fraction": (0.0, "retrying failed training goals"),
+    "train.first_branch_goal_fraction": (0.0, "more training goals on the paper coupling's "
+                                              "first branch"),
+    "task.wrist_catch_up": ("step", "a wrist_1 that catches up faster than the step"),
+    "task.action_power": (1.0, "a cubic action-to-increment map"),
+}
+"""Options whose ablations lost (docs/experiments.md): name -> (the value the code now
+always uses, what the option did). Run configs written before they were removed still load
+when they hold that value; any other value is refused."""
+
+
+def _check_retired(where: str, value: Any) -> None:
+    kept, what = RETIRED_OPTIONS[where]
+    if value != kept:
+        raise ConfigError(f"{where} was removed ({what} was measured no better); only its "
+                          f"old default {kept!r} loads, got {value!r}. The code that ran it "
+                          f"is at commit {RETIRED_AT}")
+
+
 def apply_overrides(config: ExperimentConfig, overrides: dict[str, Any]) -> ExperimentConfig:
     """Set ``{section: {field: value}}`` on ``config``; unknown names are errors."""
     if not isinstance(overrides, dict):
@@ -322,6 +321,9 @@ def apply_overrides(config: ExperimentConfig, overrides: dict[str, Any]) -> Expe
         hints = typing.get_type_hints(type(target))
         known = {f.name for f in dataclasses.fields(target)}
         for name, value in values.items():
+            if f"{section}.{name}" in RETIRED_OPTIONS:
+                _check_retired(f"{section}.{name}", value)
+                continue
             if name not in known:
                 raise ConfigError(f"unknown field '{section}.{name}'; known: {sorted(known)}")
             setattr(target, name, _coerce(section, name, value, hints[name]))

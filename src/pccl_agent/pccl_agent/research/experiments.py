@@ -39,7 +39,7 @@ from pccl_agent.research.grids import (
     ablation_grid,
     paper_grid,
 )
-from pccl_agent.research.recipes import ABLATIONS, RECIPES
+from pccl_agent.research.recipes import ABLATIONS, RECIPES, RETIRED_ROWS
 from pccl_agent.research.report import write_report
 from pccl_agent.research.run_records import DEFAULT_RECORDS
 from pccl_agent.research.scheduler import run_grid
@@ -103,7 +103,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.list:
         for name, (reward, curriculum, sets) in ABLATIONS.items():
-            print(f"{name:44s} {reward:6s} {curriculum:8s} {' '.join(sets) or '(paper)'}")
+            retired = " (retired: recorded only)" if name in RETIRED_ROWS else ""
+            print(f"{name:44s} {reward:6s} {curriculum:8s} {' '.join(sets) or '(paper)'}"
+                  f"{retired}")
         return 0
 
     def pick(value: int | None, default: int) -> int:

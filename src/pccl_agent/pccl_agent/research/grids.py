@@ -15,8 +15,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pccl_agent.apps.evaluate import DEFAULT_LADDER
-from pccl_agent.config import PAPER_EPOCHS, scaled_decay_epochs
-from pccl_agent.research.recipes import ABLATIONS, RECIPE_REVISIONS, recipe_sets
+from pccl_agent.config import PAPER_EPOCHS, RETIRED_AT, scaled_decay_epochs
+from pccl_agent.research.recipes import (
+    ABLATIONS,
+    RECIPE_REVISIONS,
+    RETIRED_ROWS,
+    recipe_sets,
+    retired_options_of,
+)
 
 METHODS = {"ddpg": "none", "pccl": "pccl"}
 """Method -> ``train --curriculum``: the multi-goal DDPG baseline at fixed e_m, and PCCL."""
@@ -146,12 +152,18 @@ def ablation_grid(seeds: int, epochs: int, eval_every: int,
         The grid ``ablations-<epochs>ep``, row-major.
 
     Raises:
-        ValueError: A name is not an ablation row.
+        ValueError: A name is not an ablation row, or is a retired one.
     """
-    chosen = list(names) if names else list(ABLATIONS)
+    chosen = list(names) if names else [n for n in ABLATIONS if n not in RETIRED_ROWS]
     unknown = [n for n in chosen if n not in ABLATIONS]
     if unknown:
         raise ValueError(f"unknown ablation(s) {unknown}; known: {sorted(ABLATIONS)}")
+    retired = [n for n in chosen if n in RETIRED_ROWS]
+    if retired:
+        options = sorted({o for n in retired for o in retired_options_of(ABLATIONS[n][2])})
+        raise ValueError(f"ablation(s) {retired} set options this code no longer has "
+                         f"({', '.join(options)}); their results are in the committed "
+                         f"records, the code that ran them at commit {RETIRED_AT}")
     specs = [RunSpec(name, *ABLATIONS[name][:2], seed, epochs, eval_every, ABLATIONS[name][2])
              for name in chosen for seed in range(seeds)]
     return Grid(f"ablations-{epochs}ep", specs)

@@ -5,6 +5,8 @@ chosen from (``experiments --recipe NAME`` runs the paper's grid on them). Each 
 
 from __future__ import annotations
 
+from pccl_agent.config import RETIRED_OPTIONS
+
 _PRECISE_INPUTS = ("task.step_scaling=goal_distance", "task.goal_error_features=true",
                    "task.goal_error_units=direction")
 _PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
@@ -177,6 +179,17 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
 }
 """Ablation rows: name -> (reward, curriculum, --set items); same seeds and goals for all."""
 
+
+def retired_options_of(sets: tuple[str, ...]) -> list[str]:
+    """The options of ``sets`` (``train --set`` items) that the code no longer has."""
+    return [item.split("=", 1)[0] for item in sets
+            if item.split("=", 1)[0] in RETIRED_OPTIONS]
+
+
+RETIRED_ROWS: tuple[str, ...] = tuple(name for name, (_, _, sets) in ABLATIONS.items()
+                                      if retired_options_of(sets))
+"""Ablation rows that set a retired option: their results stay in the committed records;
+``experiments`` cannot run them any more (config.RETIRED_AT has the code that did)."""
 
 RECIPES = ("paper", *RECIPE_ROWS)
 """What the paper grid trains: the paper's recipe, or a preset's (``RECIPE_ROWS``)."""

@@ -27,7 +27,6 @@ REWARDS = ("dense", "sparse")
 ORIENTATION_DISTANCES = ("geodesic", "euler")
 ENCODINGS = ("rpy", "quat")
 STEP_SCALINGS = ("fixed", "goal_distance")
-WRIST_CATCH_UPS = ("step", "full")
 GOAL_ERROR_UNITS = ("epsilon", "direction")
 DENSE_SHAPES = ("linear", "log")
 _LIMITS = POSITION_LIMITS.tolist()
@@ -89,18 +88,6 @@ class TaskConfig:
     """Rad of step per metre-plus-radian of goal error (only with goal_distance)."""
     min_step: float = 1e-3
     """Smallest step (rad) of an action of 1 (only with goal_distance)."""
-    wrist_catch_up: str = "step"
-    """With the wrist coupling, how far wrist_1 may move per step towards its coupled angle.
-    'step': at most this step's scale (the only choice with fixed scaling, where the
-    scale is action_scale). 'full': at most action_scale even when goal_distance scaling
-    shrinks the step, so the wrist does not lag the jumps of the paper's coupling where its
-    first branch begins (|pi/2 + shoulder_lift| rad, up to pi/2 in the sampling box). Seen
-    in benchmarks/diagnose_failures.py's reaches: failed ones chatter across that boundary
-    with the wrist up to 1.9 rad behind its coupled angle."""
-    action_power: float = 1.0
-    """Increment = action_scale * sign(a) * |a| ** action_power. 1 is the paper's linear
-    map; 3 keeps full pi/6 steps at |a| = 1 but makes small actions (and the exploration
-    noise around them) much finer near the goal: 0.1 -> 0.5 mrad instead of 52 mrad."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -124,17 +111,12 @@ class TaskConfig:
             raise ValueError(f"action_scale must be in (0, pi/6], got {self.action_scale}")
         if not (math.isfinite(self.goal_error_clip) and self.goal_error_clip > 0):
             raise ValueError(f"goal_error_clip must be > 0, got {self.goal_error_clip}")
-        if not (math.isfinite(self.action_power) and 1.0 <= self.action_power <= 5.0):
-            raise ValueError(f"action_power must be in [1, 5], got {self.action_power}")
         if self.goal_error_units not in GOAL_ERROR_UNITS:
             raise ValueError(f"goal_error_units must be one of {GOAL_ERROR_UNITS}, "
                              f"got '{self.goal_error_units}'")
         if self.wrist_coupling_rule not in WRIST_COUPLING_RULES:
             raise ValueError(f"wrist_coupling_rule must be one of {WRIST_COUPLING_RULES}, "
                              f"got '{self.wrist_coupling_rule}'")
-        if self.wrist_catch_up not in WRIST_CATCH_UPS:
-            raise ValueError(f"wrist_catch_up must be one of {WRIST_CATCH_UPS}, "
-                             f"got '{self.wrist_catch_up}'")
         if self.step_scaling not in STEP_SCALINGS:
             raise ValueError(f"step_scaling must be one of {STEP_SCALINGS}, "
                              f"got '{self.step_scaling}'")
@@ -303,21 +285,18 @@ class ReachTask:
 
         With the wrist coupling, wrist_1's increment is whatever brings it to the coupled
         angle of the new shoulder_lift and elbow targets (the action's 4th value is
-        ignored), cut to one step's maximum (``wrist_catch_up``): when |a_2 + a_3| > 1 the
-        wrist catches up on the next step.
+        ignored), cut to this step's scale: when |a_2 + a_3| > 1 the wrist catches up on the
+        next step.
         """
         scale = self.step_scale(achieved7, desired7)
         increment = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
-        if self.config.action_power != 1.0:
-            increment = np.sign(increment) * np.abs(increment) ** self.config.action_power
         increment *= scale
         if self.config.wrist_coupling:
             lift = min(max(joints[1] + increment[1], _LIMITS[1][0]), _LIMITS[1][1])
             elbow = min(max(joints[2] + increment[2], _LIMITS[2][0]), _LIMITS[2][1])
             wrist = min(max(coupled_wrist_1(lift, elbow, self.config.wrist_coupling_rule),
                             _LIMITS[3][0]), _LIMITS[3][1])
-            catch_up = scale if self.config.wrist_catch_up == "step" else self.config.action_scale
-            increment[3] = min(max(wrist - joints[3], -catch_up), catch_up)
+            increment[3] = min(max(wrist - joints[3], -scale), scale)
         return increment
 
 

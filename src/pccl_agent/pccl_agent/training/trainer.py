@@ -23,7 +23,6 @@ from pccl_agent.replay.buffer import ReplayBuffer
 from pccl_agent.replay.her import relabel, relabel_epsilon
 from pccl_agent.task.goals import Goal, GoalSampler
 from pccl_agent.task.reach import ReachTask
-from pccl_agent.task.wrist import on_first_branch
 from pccl_agent.training.checkpoint import (
     CheckpointError,
     interrupts_deferred,
@@ -42,8 +41,6 @@ METRIC_COLUMNS = ("epoch", "epsilon", "train_success", "eval_success", "env_step
                   "episodes", "critic_loss", "actor_loss", "q_mean", "eval_pos_err",
                   "eval_orient_err")
 MAX_EPISODE_RETRIES = 3
-RETRY_CAPACITY = 1000
-"""Failed training goals kept for train.retry_failed_goal_fraction (newest first kept)."""
 """Consecutive silent-arm failures of one episode before the run stops (exit code 3)."""
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluation goals come from seed + this, so they never overlap the training goals' stream."""
@@ -70,7 +67,9 @@ class ScheduleEpsilon:
 
 def seeds_for(seed: int) -> dict[str, int]:
     """Independent child seeds of the master seed, one per random stream."""
-    names = ("goals", "explore", "replay", "torch", "sim", "her",  # append only: keeps seeds
+    # Append only; "retry" and "first_branch" belong to retired options and keep their
+    # place, so every other seed stays what it was.
+    names = ("goals", "explore", "replay", "torch", "sim", "her",
              "epsilon_relabel", "start", "retry", "first_branch")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: int(c.generate_state(1)[0]) for n, c in zip(names, children, strict=True)}
@@ -106,12 +105,6 @@ class Trainer:
         self.epsilon_rng = np.random.default_rng(seeds["epsilon_relabel"])
         # Random start poses (train.random_start_fraction): drawn like goals, own stream.
         self.start_sampler = GoalSampler(config.goals, kinematics, seed=seeds["start"])
-        # Failed training goals to retry (train.retry_failed_goal_fraction), oldest first.
-        self.retry_rng = np.random.default_rng(seeds["retry"])
-        self.failed_goals: list[Goal] = []
-        # Goals on the coupling's first branch (train.first_branch_goal_fraction).
-        self.first_branch_sampler = GoalSampler(config.goals, kinematics,
-                                                seed=seeds["first_branch"])
         self.epoch = 0  # next epoch to run
         self.env_steps = 0
         self.wall_s = 0.0
@@ -147,23 +140,6 @@ class Trainer:
                 self.arm_interruptions += 1
                 self.arm.wait_until_ready(budget)
         raise AssertionError("unreachable")
-
-    def _training_goal(self) -> Goal:
-        """A first-branch goal (train.first_branch_goal_fraction), a failed goal to retry
-        (train.retry_failed_goal_fraction) or a fresh one. Draws nothing from a stream
-        whose fraction is 0, so the paper's runs keep their random streams."""
-        branch_fraction = self.config.train.first_branch_goal_fraction
-        if branch_fraction > 0.0 and self.first_branch_sampler.rng.random() < branch_fraction:
-            return self.first_branch_sampler.sample(accept=on_first_branch)
-        fraction = self.config.train.retry_failed_goal_fraction
-        if fraction > 0.0 and self.retry_rng.random() < fraction and self.failed_goals:
-            return self.failed_goals.pop(int(self.retry_rng.integers(len(self.failed_goals))))
-        return self.goal_sampler.sample()
-
-    def _remember_failure(self, goal: Goal, success: bool) -> None:
-        if self.config.train.retry_failed_goal_fraction > 0.0 and not success:
-            self.failed_goals.append(goal)
-            del self.failed_goals[:-RETRY_CAPACITY]
 
     def _start_joints(self) -> np.ndarray | None:
         """A random start pose for the next training episode, or None (the initial pose).
@@ -203,10 +179,9 @@ class Trainer:
         successes = 0
         with thread_affinity(self.rollout_cpus):  # the updates below use every CPU
             for _ in range(cfg.episodes_per_epoch):
-                goal = self._training_goal()
+                goal = self.goal_sampler.sample()
                 result = self.run_episode(goal, epsilon, explore=True, collect=True,
                                           start_joints=self._start_joints())
-                self._remember_failure(goal, result.success)
                 # The whole episode enters replay only once it is complete: an arm failure
                 # mid-episode (an exception above) leaves no partial episode behind.
                 steps = len(result.transitions["reward"])
@@ -280,12 +255,7 @@ class Trainer:
                     "replay": self.buffer.rng.bit_generator.state,
                     "her": self.her_rng.bit_generator.state,
                     "epsilon_relabel": self.epsilon_rng.bit_generator.state,
-                    "start": self.start_sampler.rng.bit_generator.state,
-                    "retry": self.retry_rng.bit_generator.state,
-                    "first_branch": self.first_branch_sampler.rng.bit_generator.state},
-            # plain lists: checkpoints load with torch.load(weights_only=True)
-            "failed_goals": [[*g.joint_positions.tolist(), *g.position.tolist(),
-                              *g.quat_xyzw.tolist()] for g in self.failed_goals],
+                    "start": self.start_sampler.rng.bit_generator.state},
         })
         if self.config.train.persist_replay:
             save_checkpoint(self.run_dir / "replay.pt", self.buffer.state_dict())
@@ -305,12 +275,6 @@ class Trainer:
             self.epsilon_rng.bit_generator.state = state["rng"]["epsilon_relabel"]
         if "start" in state["rng"]:
             self.start_sampler.rng.bit_generator.state = state["rng"]["start"]
-        if "retry" in state["rng"]:
-            self.retry_rng.bit_generator.state = state["rng"]["retry"]
-        if "first_branch" in state["rng"]:
-            self.first_branch_sampler.rng.bit_generator.state = state["rng"]["first_branch"]
-        self.failed_goals = [Goal(np.array(row[:6]), np.array(row[6:9]), np.array(row[9:13]))
-                             for row in state.get("failed_goals", [])]
         self.epoch = int(state["epoch"])
         self.env_steps = int(state["env_steps"])
         self.wall_s = float(state["wall_s"])
