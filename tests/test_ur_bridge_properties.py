@@ -40,6 +40,7 @@ import ur_analytic_ik
 from builtin_interfaces.msg import Time
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 from std_srvs.srv import Trigger
@@ -51,7 +52,8 @@ from pccl_msgs_py.contract import (
     PAPER_INITIAL_POSE,
     ContractError,
 )
-from pccl_msgs_py.conversions import ns_to_stamp, stamp_to_ns
+from pccl_msgs_py.conversions import ns_to_stamp
+from pccl_msgs_py.wire import decode_joint_state
 from pccl_sim_bridge.kinematics import UR5eKinematics
 from pccl_sim_bridge.ur_bridge_core import (
     DriverStatus,
@@ -62,10 +64,6 @@ from pccl_sim_bridge.ur_bridge_core import (
     map_driver_vector,
 )
 from pccl_sim_bridge.ur_bridge_node import UrBridgeNode
-
-# plan_step rounds the increment for its note (np.round(x, 6) multiplies by 1e6): an increment
-# of 1.7e308 overflows there and the note shows inf. Cosmetic; the target is still right.
-pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered in multiply:RuntimeWarning")
 
 KIN = UR5eKinematics()
 Q0 = np.array(PAPER_INITIAL_POSE)
@@ -552,7 +550,7 @@ class Bridge:
         msg.header.stamp = stamp
         msg.name = list(names)
         msg.position = [float(v) for v in values]
-        self.node._on_increment(msg)
+        self.node._on_increment(serialize_message(msg))  # as the raw subscription hands it
 
     def base(self) -> np.ndarray:
         """The documented base of the next step: the last reached target while the arm is
@@ -610,7 +608,7 @@ class Bridge:
         self.assert_sent(before, base, base)
         self.arrive()
         assert self.node._motion is None and self.node._last_stamp_ns == stamp_ns
-        assert stamp_to_ns(self.answers[-1].header.stamp) == stamp_ns
+        assert decode_joint_state(self.answers[-1]).stamp_ns == stamp_ns
         np.testing.assert_array_equal(self.node._setpoint, base)
 
     def close(self) -> None:
@@ -688,7 +686,7 @@ def test_node_refuses_bad_commands_without_motion_and_keeps_serving(bridge: Brid
                     bridge.assert_refused(busy_before, stamp_ns + 1, "busy")
                 bridge.arrive()
                 np.testing.assert_array_equal(n._setpoint, plan.target)
-                assert stamp_to_ns(bridge.answers[-1].header.stamp) == stamp_ns
+                assert decode_joint_state(bridge.answers[-1]).stamp_ns == stamp_ns
         bridge.serve_one()
 
     prop()

@@ -5,9 +5,10 @@ here as plain functions and small classes, unit-tested without a ROS graph:
 
 - ``UrBridgeConfig``: one field per ROS parameter, conservative defaults, ``validate()``.
 - ``SafetyEnvelope.plan_step``: increment -> target. The increment is cut to the per-step
-  maximum and the target is limited to the (tighter than the robot's) joint limits, exactly as
-  the sim does; then the joint-space path from the measured position to the target is checked
-  against the tool0 workspace box and the table (forearm, wrists and tool0 must clear it).
+  maximum and the target is limited to the (tighter than the robot's) joint limits, by the
+  rules in ``contract_server`` that the sim node applies too; then the joint-space path from
+  the measured position to the target is checked against the tool0 workspace box and the
+  table (forearm, wrists and tool0 must clear it).
   A path that leaves the workspace is REFUSED, never clamped.
 - ``move_duration`` / ``wall_duration``: time a move from the max joint speed and acceleration
   (a cubic with zero end velocities, the shape the trajectory controller interpolates) and
@@ -48,6 +49,7 @@ from pccl_msgs_py.contract import (
     order_by_name,
     validate_joint_vector,
 )
+from pccl_sim_bridge.contract_server import cut_increment, limit_target, step_clamp_note
 from pccl_sim_bridge.kinematics import HEIGHT_CHECK_FRAMES, UR5eKinematics
 
 PI = math.pi
@@ -401,24 +403,19 @@ class SafetyEnvelope:
         """Target for ``increment`` (6,) applied to ``base`` (the last target), checked on the
         path from ``measured`` (where the arm is). Raises ContractError on NaN/inf/size."""
         increment = validate_joint_vector(increment, "joint increment")
-        cut = np.clip(increment, -self.config.max_step, self.config.max_step)
-        step_clamped = bool(np.any(cut != increment))
-        raw = base + cut
+        cut, step_clamped = cut_increment(increment, self.config.max_step)
         notes: list[str] = []
         if step_clamped:
-            notes.append(f"increment {np.round(increment, 6).tolist()} exceeds the per-step "
-                         f"maximum {self.config.max_step:.4f} rad: clamped")
-        limit_reason = self.limit_violation(raw)
-        limit_clamped = limit_reason is not None
+            notes.append(step_clamp_note(increment, self.config.max_step))
+        # A joint already outside the bridge's limits (the arm may start there) may move
+        # back towards them, at most one step, but never further out (``limit_target``).
+        target, limit_clamped = limit_target(base, cut, self.lower, self.upper)
         if limit_clamped:
+            limit_reason = self.limit_violation(base + cut)
             if self.config.joint_limit_policy == "refuse":
                 return StepPlan(None, f"target outside the bridge's {limit_reason}",
                                 step_clamped, True, tuple(notes))
             notes.append(f"target clamped onto the bridge's {limit_reason}")
-        # A joint already outside the bridge's limits (the arm may start there) may move
-        # back towards them, at most one step, but never further out: clip to the limits
-        # widened to include the base, so |target - base| <= |cut| <= max_step always.
-        target = np.clip(raw, np.minimum(self.lower, base), np.maximum(self.upper, base))
         reason = self.path_violation(measured, target)
         if reason is not None:
             return StepPlan(None, reason, step_clamped, limit_clamped, tuple(notes))

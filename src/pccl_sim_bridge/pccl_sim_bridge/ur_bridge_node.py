@@ -34,7 +34,7 @@ timeout and the watchdog. ``pccl/reset`` is a std_srvs/Trigger answered once the
 its response is deferred (the callback returns a marker, the request header is kept and the
 response sent on arrival), because the EventsExecutor runs no coroutine callbacks.
 
-Contract semantics, as in sim_node:
+Contract semantics, the same code as sim_node's (``contract_server``):
 - answers (``joint_states`` + ``pccl/ee_pose``, the Pinocchio FK of the measured joints) carry
   the command's stamp; reset and idle states carry the node's own stamps, above everything it
   published before;
@@ -81,32 +81,35 @@ from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
-from rclpy.service import Service
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Float64MultiArray
-from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from pccl_msgs_py import contract
-from pccl_msgs_py.contract import JOINT_NAMES, NUM_JOINTS, POSITION_LIMITS, ContractError
-from pccl_msgs_py.conversions import (
-    command_increment,
-    joint_state_msg,
-    ns_to_stamp,
-    pose_msg,
-    stamp_to_ns,
+from pccl_msgs_py.contract import (
+    JOINT_NAMES,
+    JOINT_STATES_TOPIC,
+    NUM_JOINTS,
+    POSITION_LIMITS,
+    ContractError,
 )
 from pccl_msgs_py.params import InvalidParameterError, declare_config, describe_config
-from pccl_msgs_py.qos import LATCHED_QOS, LOCKSTEP_QOS, SENSOR_QOS, STATUS_QOS
+from pccl_msgs_py.qos import LATCHED_QOS, LOCKSTEP_QOS, SENSOR_QOS
 from pccl_msgs_py.spinning import run_node, spin_until
+from pccl_sim_bridge.contract_server import (
+    ArmContractServer,
+    Command,
+    ResetStart,
+    StepVerdict,
+    Verdict,
+)
+from pccl_sim_bridge.contract_server_node import ContractNodeMixin
 from pccl_sim_bridge.kinematics import UR5eKinematics
 from pccl_sim_bridge.ur_bridge_core import (
     DriverStatus,
     SafetyEnvelope,
     ScaledClock,
+    StepPlan,
     UrBridgeConfig,
     Watchdog,
     arrived,
@@ -120,9 +123,6 @@ from pccl_sim_bridge.ur_bridge_core import (
 )
 
 NODE_NAME = "ur_bridge_node"
-IDLE_AFTER_S = 0.5
-"""With no command for this long, the node publishes its state at ``idle_publish_hz``."""
-HARDWARE_ID = "ur5e"
 PLAUSIBLE_MARGIN_RAD = 0.1
 """Driver joint readings this far beyond the UR5e's joint range are refused as implausible."""
 MAX_TICK_PERIODS = 3.0
@@ -153,43 +153,19 @@ class Motion:
     clock: ScaledClock
     scaled: bool  # the clock runs at the speed-scaling rate
     started: float  # monotonic s
-    stamp: object = None  # builtin_interfaces/Time of the step's command
+    stamp_ns: int = -1  # the step's command
 
     def describe(self) -> str:
+        """The move as a refusal names it."""
         if self.kind == "step":
-            return f"the step with stamp {stamp_to_ns(self.stamp)} ns"
+            return f"the step with stamp {self.stamp_ns} ns"
         return "the reset"
 
 
-class DeferredResponses:
-    """Answer a service later: the callback returns ``marker``, the request's header is kept,
-    and ``respond_all`` sends the real response to every kept request.
-
-    The executor calls ``service.send_response(returned, header)`` right after the callback;
-    this replaces that method on the one service object, forwarding real responses.
-    """
-
-    def __init__(self, service: Service) -> None:
-        self._send = service.send_response
-        self.marker = service.srv_type.Response()
-        self.waiting: list[object] = []
-        service.send_response = self._intercept
-
-    def _intercept(self, response: object, header: object) -> None:
-        if response is self.marker:
-            self.waiting.append(header)
-        else:
-            self._send(response, header)
-
-    def respond_all(self, response: object) -> int:
-        headers, self.waiting = self.waiting, []
-        for header in headers:
-            self._send(response, header)
-        return len(headers)
-
-
-class UrBridgeNode(Node):
+class UrBridgeNode(ContractNodeMixin, Node):
     """Serves the arm side of the contract from a UR5e behind the UR ROS 2 driver."""
+
+    hardware_id = "ur5e"
 
     def __init__(self, namespace: str = "") -> None:
         super().__init__(NODE_NAME, namespace=namespace)
@@ -212,14 +188,13 @@ class UrBridgeNode(Node):
         self._driver_names: list[str] | None = None  # as first seen
         self._motion: Motion | None = None
         self._setpoint: np.ndarray | None = None  # last reached target: base of the next step
-        self._last_stamp_ns = -1  # newest accepted command
-        self._last_published_ns = -1  # newest stamp on joint_states / pccl/ee_pose
         now = time.monotonic()
-        self._last_command_time = now
         self._last_idle = now
         self._last_tick = now
         self._watchdog = Watchdog(cfg.watchdog_timeout_s, now)
-        self._deferred: DeferredResponses | None = None
+        self.contract = ArmContractServer(
+            self, self, self.kinematics, max_step=cfg.max_step, initial_pose=cfg.initial_pose,
+            clock_ns=lambda: self.get_clock().now().nanoseconds, last_command_time=now)
         self._joint_names_out = [cfg.joint_prefix + n for n in JOINT_NAMES]
 
         self.create_subscription(JointState, self.driver_joint_states, self._on_driver_joints,
@@ -235,11 +210,11 @@ class UrBridgeNode(Node):
 
     # -- startup -------------------------------------------------------------------------
     def _check_topic_collision(self) -> None:
-        mine = self.resolve_topic_name(contract.JOINT_STATES_TOPIC)
+        mine = self.resolve_topic_name(JOINT_STATES_TOPIC)
         drivers = self.resolve_topic_name(self.driver_joint_states)
         if mine == drivers:
             raise StartupError(
-                f"the contract topic '{contract.JOINT_STATES_TOPIC}' resolves to '{mine}', the "
+                f"the contract topic '{JOINT_STATES_TOPIC}' resolves to '{mine}', the "
                 f"driver's joint_states (node namespace '{self.get_namespace()}'): start the "
                 "bridge in a namespace (--namespace /pccl_arm or --ros-args -r "
                 "__ns:=/pccl_arm), so the two never share a topic")
@@ -281,15 +256,7 @@ class UrBridgeNode(Node):
 
     def _open_contract(self) -> None:
         cfg = self.config
-        self._joint_pub = self.create_publisher(JointState, contract.JOINT_STATES_TOPIC,
-                                                LOCKSTEP_QOS)
-        self._pose_pub = self.create_publisher(PoseStamped, contract.EE_POSE_TOPIC, LOCKSTEP_QOS)
-        self._status_pub = self.create_publisher(DiagnosticStatus, contract.ARM_STATUS_TOPIC,
-                                                 STATUS_QOS)
-        self.create_subscription(JointState, contract.JOINT_INCREMENT_TOPIC, self._on_increment,
-                                 LOCKSTEP_QOS)
-        service = self.create_service(Trigger, contract.RESET_SERVICE, self._on_reset)
-        self._deferred = DeferredResponses(service)
+        self.open_contract()
         self._last_tick = time.monotonic()
         self.create_timer(1.0 / cfg.control_rate_hz, self._on_tick)
         self.get_logger().info(
@@ -361,27 +328,20 @@ class UrBridgeNode(Node):
         self._status.speed_scaling = value
         self._status.speed_scaling_time = time.monotonic()
 
-    # -- commands ----------------------------------------------------------------------------
-    def _on_increment(self, msg: JointState) -> None:
-        if not self.context.ok():  # shutting down: publishers are gone
-            return
-        now = time.monotonic()
-        self._watchdog.feed(now)  # any command shows the agent is alive
-        cfg = self.config
-        stamp_ns = stamp_to_ns(msg.header.stamp)
-        try:
-            increment = command_increment(msg, self._last_stamp_ns)
-        except ContractError as exc:
-            self._refuse(stamp_ns, str(exc))
-            return
+    # -- ArmBackend: commands ----------------------------------------------------------------
+    def command_received(self) -> None:
+        """Any command shows the agent is alive: feed the watchdog."""
+        self._watchdog.feed(time.monotonic())
+
+    def plan_step(self, command: Command) -> StepVerdict:
+        """Refuse while busy, while the driver's state forbids motion, or outside the envelope."""
         if self._motion is not None:
-            self._refuse(stamp_ns, f"busy: {self._motion.describe()} is still executing (lockstep:"
-                                   " one command at a time)")
-            return
-        reason = command_gate(self._status, now, cfg, need_motion=not cfg.dry_run)
+            return Verdict(refused=f"busy: {self._motion.describe()} is still executing "
+                                   "(lockstep: one command at a time)")
+        cfg = self.config
+        reason = command_gate(self._status, time.monotonic(), cfg, need_motion=not cfg.dry_run)
         if reason is not None:
-            self._refuse(stamp_ns, reason)
-            return
+            return Verdict(refused=reason)
         measured = self._measured
         # The last reached target is the base of the next step (no drift from sensor noise)
         # unless the arm is no longer there (jogged from the pendant while the program was
@@ -389,66 +349,50 @@ class UrBridgeNode(Node):
         use_setpoint = (not cfg.dry_run and self._setpoint is not None and float(
             np.max(np.abs(measured.position - self._setpoint))) <= cfg.goal_tolerance)
         base = self._setpoint if use_setpoint else measured.position
-        plan = self.envelope.plan_step(base, measured.position, increment)
-        if plan.refused is not None:
-            self._refuse(stamp_ns, plan.refused)
-            return
-        self._last_stamp_ns = stamp_ns
-        self._last_command_time = now
-        if plan.notes:
-            self._warn(stamp_ns, "; ".join(plan.notes), moved=True)
-        if cfg.dry_run:
-            self._log_dry_run("step", measured.position, plan.target)
-            self._publish_state(msg.header.stamp, measured)
-            return
-        self._start_motion("step", plan.target, stamp=msg.header.stamp)
-        self._check_arrival()  # a (near-)zero increment is answered at once
+        return self.envelope.plan_step(base, measured.position, command.increment)
 
-    def _on_reset(self, request: Trigger.Request, response: Trigger.Response):
+    def execute_step(self, command: Command, verdict: StepPlan) -> Measured | None:
+        """Send the move (answered on arrival), or in a dry run answer the measured state."""
+        measured = self._measured
+        if self.config.dry_run:
+            self._log_dry_run("step", measured.position, verdict.target)
+            return measured
+        self._start_motion("step", verdict.target, stamp_ns=command.stamp_ns)
+        self._check_arrival()  # a (near-)zero increment is answered at once
+        return None
+
+    def begin_reset(self) -> ResetStart:
+        """Refuse, answer at once (there already, or a dry run), or start the move."""
         now = time.monotonic()
         self._watchdog.feed(now)
         cfg = self.config
         if self._motion is not None and self._motion.kind == "reset":
-            return self._deferred.marker  # answered with the reset already under way
+            return ResetStart()  # answered with the reset already under way
         reason = command_gate(self._status, now, cfg, need_motion=not cfg.dry_run)
         if reason is not None:
-            return self._reset_refused(response, reason)
+            return ResetStart(refused=reason)
         measured = self._measured
         target = np.asarray(cfg.initial_pose, dtype=np.float64)
         unsafe = self.envelope.plan_reset(measured.position)
         if unsafe is not None:
-            return self._reset_refused(
-                response, f"the move to the initial pose is unsafe: {unsafe}; bring the arm "
-                          "into the workspace with the teach pendant first")
+            return ResetStart(refused=f"the move to the initial pose is unsafe: {unsafe}; bring "
+                                      "the arm into the workspace with the teach pendant first")
         if self._motion is not None:  # a step: the reset supersedes it
             self._finish(False, "superseded by a pccl/reset request")
-        self._last_command_time = now
+        self.contract.last_command_time = now
         if cfg.dry_run:
             self._log_dry_run("reset", measured.position, target)
-            self._publish_state(self._own_stamp(), measured)
-            response.success = True
-            response.message = ("dry run: would move to the initial pose "
-                                f"{list(cfg.initial_pose)}; the arm was not moved")
-            return response
+            return ResetStart(reading=measured, message=(
+                f"dry run: would move to the initial pose {list(cfg.initial_pose)}; the arm "
+                "was not moved"))
         if arrived(measured.position, target, measured.velocity, cfg):
             self._setpoint = target
-            self._publish_state(self._own_stamp(), measured)
-            response.success = True
-            response.message = f"at initial pose {list(cfg.initial_pose)}"
-            return response
+            return ResetStart(reading=measured)
         self._start_motion("reset", target)
-        return self._deferred.marker
-
-    def _reset_refused(self, response: Trigger.Response, reason: str) -> Trigger.Response:
-        text = f"reset refused, arm not moved: {reason}"
-        self.get_logger().warning(text)
-        self._publish_status(text, moved=False, extra={"request": "reset"})
-        response.success = False
-        response.message = text
-        return response
+        return ResetStart()
 
     # -- moves -------------------------------------------------------------------------------
-    def _start_motion(self, kind: str, target: np.ndarray, stamp=None) -> None:
+    def _start_motion(self, kind: str, target: np.ndarray, stamp_ns: int = -1) -> None:
         cfg = self.config
         now = time.monotonic()
         start = self._measured.position.copy()
@@ -461,7 +405,8 @@ class UrBridgeNode(Node):
             self._command_pub.publish(self._trajectory(target, duration))
         else:
             self._command_pub.publish(Float64MultiArray(data=[float(v) for v in start]))
-        self._motion = Motion(kind, start, target, ScaledClock(duration), scaled, now, stamp)
+        self._motion = Motion(kind, start, target, ScaledClock(duration), scaled, now,
+                              stamp_ns)
         self.get_logger().debug(f"{kind}: {start.tolist()} -> {target.tolist()} in "
                                 f"{duration:.3f} s")
 
@@ -508,12 +453,12 @@ class UrBridgeNode(Node):
             elif motion.kind == "reset" and now - motion.started > cfg.reset_timeout_s:
                 self._stop(f"the reset took longer than reset_timeout_s {cfg.reset_timeout_s} s")
             return
-        if (cfg.idle_publish_hz > 0 and now - self._last_command_time >= IDLE_AFTER_S
+        if (cfg.idle_publish_hz > 0 and self.contract.idle_due(now)
                 and now - self._last_idle >= 1.0 / cfg.idle_publish_hz
                 and self._measured is not None
                 and now - self._measured.time <= cfg.state_timeout_s):
             self._last_idle = now
-            self._publish_state(self._own_stamp(), self._measured)
+            self.contract.publish_state(self.contract.own_stamp(), self._measured)
 
     def _check_arrival(self) -> None:
         motion, measured = self._motion, self._measured
@@ -545,22 +490,9 @@ class UrBridgeNode(Node):
         measured = self._measured
         self._setpoint = motion.target.copy() if reached else measured.position.copy()
         if motion.kind == "step":
-            if not reached:
-                self._warn(stamp_to_ns(motion.stamp), f"target not reached: {reason}; answered "
-                           "with the measured state", moved=True, reached=False)
-            self._publish_state(motion.stamp, measured)
-            return
-        if reached:
-            self._publish_state(self._own_stamp(), measured)
-            answer = Trigger.Response(success=True,
-                                      message=f"at initial pose {list(self.config.initial_pose)}")
+            self.contract.answer_step(motion.stamp_ns, measured, reached, reason)
         else:
-            text = f"reset failed: {reason}"
-            self.get_logger().warning(text)
-            self._publish_status(text, moved=True, extra={"request": "reset", "reached": "false"})
-            self._publish_state(self._own_stamp(), measured)
-            answer = Trigger.Response(success=False, message=text)
-        self._deferred.respond_all(answer)
+            self.contract.finish_reset(reached, measured, reason)
 
     def _log_dry_run(self, kind: str, start: np.ndarray, target: np.ndarray) -> None:
         cfg = self.config
@@ -575,38 +507,6 @@ class UrBridgeNode(Node):
                     f"{np.round(target, 6).tolist()}")
         self.get_logger().info(f"dry run ({kind}): would send {what}; answering with the "
                                "current measured state")
-
-    # -- answers -------------------------------------------------------------------------------
-    def _own_stamp(self):
-        """A stamp above every stamp published before (see sim_node)."""
-        stamp_ns = max(self.get_clock().now().nanoseconds, self._last_published_ns + 1)
-        return ns_to_stamp(stamp_ns)
-
-    def _publish_state(self, stamp, measured: Measured) -> None:
-        self._last_published_ns = max(self._last_published_ns, stamp_to_ns(stamp))
-        pose = self.kinematics.fk(measured.position)
-        self._joint_pub.publish(joint_state_msg(measured.position, stamp, measured.velocity,
-                                                measured.effort))
-        self._pose_pub.publish(pose_msg(pose.position, pose.quat_xyzw, stamp))
-
-    def _refuse(self, stamp_ns: int, reason: str) -> None:
-        self._warn(stamp_ns, f"command refused, arm not moved: {reason}", moved=False)
-
-    def _warn(self, stamp_ns: int, text: str, moved: bool, reached: bool | None = None) -> None:
-        self.get_logger().warning(text)
-        extra = {"stamp_ns": str(stamp_ns)}
-        if reached is not None:
-            extra["reached"] = "true" if reached else "false"
-        self._publish_status(text, moved, extra)
-
-    def _publish_status(self, text: str, moved: bool, extra: dict[str, str]) -> None:
-        status = DiagnosticStatus(level=DiagnosticStatus.WARN,
-                                  name=self.get_fully_qualified_name(), message=text,
-                                  hardware_id=HARDWARE_ID)
-        values = dict(extra)
-        values["moved"] = "true" if moved else "false"
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        self._status_pub.publish(status)
 
 
 def build_arg_parser() -> argparse.ArgumentParser:
