@@ -5,20 +5,15 @@ with a finder that refuses the blocked packages. The finder also records every a
 ``try: import rclpy / except ImportError`` inside a core module is caught as well.
 
 Every module of the four packages is classified below; a new module fails
-``test_every_module_is_classified`` until someone puts it in one of the lists. Modules the
-design promises but nobody has written yet go in PLANNED_CORE_MODULES (checked to be absent,
-so the list cannot silently go stale).
+``test_every_module_is_classified`` until someone puts it in one of the lists.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 SRC = Path(__file__).parents[1] / "src"
 PACKAGES = ("pccl_msgs_py", "pccl_sim_bridge", "pccl_curriculum", "pccl_agent")
@@ -69,12 +64,33 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.research.run_records",
     "pccl_agent.training.machine",
     "pccl_agent.transports.affinity",
+    "pccl_agent.transports.inprocess",  # the door to the simulator: MuJoCo loads on first use
+    "pccl_agent.transports",
+    "pccl_agent.task",
+    "pccl_agent.task.wrist",
+    "pccl_agent.algos",
+    "pccl_agent.algos.factory",
+    "pccl_agent.replay",
+    "pccl_agent.training",
+    "pccl_agent.serving",
+    "pccl_agent.serving.goal_queue",
+    "pccl_agent.envs",
+    "pccl_agent.apps",
+    "pccl_agent.research",
+    "pccl_agent.research.figures",
+    "pccl_agent.research.grids",
+    "pccl_agent.research.prose",
+    "pccl_agent.research.scheduler",
+    "pccl_agent.research.statistics",
+    "pccl_msgs_py.coercion",
+    "pccl_sim_bridge.sim_config",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
 
 SIMULATOR_MODULES = (
     "pccl_sim_bridge.simulator",
     "pccl_sim_bridge.inproc_arm",
+    "pccl_sim_bridge.render",
     "pccl_agent.envs.gym_env",
     "pccl_agent.apps.render",
 )
@@ -104,10 +120,6 @@ WIRING_MODULES = (
     "pccl_agent.apps.serve",
 )
 """Entry points that wire cores and adapters together: not checked here."""
-
-PLANNED_CORE_MODULES: tuple[str, ...] = ()
-"""ROS-free cores the design promises that do not exist yet. Move a module from here to
-ROS_FREE_CORES (and MUJOCO_FREE_MODULES where it applies) once it is written."""
 
 _PROBE = r"""
 import importlib, importlib.abc, json, sys, traceback
@@ -200,15 +212,7 @@ def test_every_module_is_classified() -> None:
 
 
 def test_lists_do_not_overlap() -> None:
-    lists = [ROS_FREE_CORES, ROS_ADAPTERS, WIRING_MODULES, PLANNED_CORE_MODULES]
+    lists = [ROS_FREE_CORES, ROS_ADAPTERS, WIRING_MODULES]
     flat = [m for lst in lists for m in lst]
     assert len(flat) == len(set(flat))
     assert set(SIMULATOR_MODULES).isdisjoint(MUJOCO_FREE_MODULES)
-
-
-@pytest.mark.parametrize("module", PLANNED_CORE_MODULES or ["(none planned)"])
-def test_planned_modules_are_not_written_yet(module: str) -> None:
-    if module == "(none planned)":
-        return
-    assert importlib.util.find_spec(module) is None, (
-        f"{module} exists now: move it from PLANNED_CORE_MODULES to ROS_FREE_CORES")
