@@ -14,7 +14,7 @@ Pinocchio FK of the joint angles listed with it, rounded to 1e-6: reachable by
 construction, inside the default goal-sampling box, with the paper's wrist coupling
 (wrist_1 = -shoulder_lift - elbow, so the tool stays horizontal, as at the paper's start
 pose), and with the forearm, wrist and tool about 0.15 m or more above the table.
-``tests/test_goal_validation.py`` checks all of that.
+``tests/unit/test_validation.py`` checks all of that.
 
     python examples/push_and_grasp_client.py [--namespace /ns] [--timeout 60]
 

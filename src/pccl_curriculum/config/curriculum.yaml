@@ -1,6 +1,6 @@
 # Parameters of pccl_curriculum's curriculum_node: the defaults of ScheduleConfig
 # (pccl_curriculum/schedules.py), i.e. the paper's dense-reward setup. The paper's sparse-reward
-# setup is e0: 0.25, decay_epochs: 2500. tests/test_schedules.py keeps this file and the
+# setup is e0: 0.25, decay_epochs: 2500. tests/unit/test_schedules.py keeps this file and the
 # dataclass in step. Use it with:
 #   python -m pccl_curriculum.curriculum_node --ros-args --params-file config/curriculum.yaml
 # "/**/curriculum_node" matches the node in any namespace (one arm per namespace).

@@ -1,6 +1,6 @@
 # ur_bridge_node parameters: the defaults of UrBridgeConfig (pccl_sim_bridge/ur_bridge_core.py),
 # one per field; `python -m pccl_sim_bridge.ur_bridge_node --help` describes each.
-# tests/test_ur_bridge_core.py keeps this file and the dataclass in step. Use it with:
+# tests/unit/test_ur_bridge_core.py keeps this file and the dataclass in step. Use it with:
 #   ros2 run pccl_sim_bridge ur_bridge_node --ros-args -r __ns:=/pccl_arm \
 #       --params-file config/ur_bridge.yaml
 # The bridge must run in a namespace (or with joint_states remapped): the driver owns

@@ -40,7 +40,7 @@ EVAL_EPISODES = 100
 RESUME_SETS = ("train.persist_replay=true", "train.checkpoint_every=100")
 """Every grid run saves its replay buffer with each checkpoint, so a run stopped part-way
 (the machine going away, a SIGTERM) resumes to the very result an unbroken run gives
-(tests/test_train_e2e.py) instead of continuing with an empty buffer. Every 100 epochs, not
+(tests/e2e/test_train.py) instead of continuing with an empty buffer. Every 100 epochs, not
 10: a paper-grid buffer fills to ~3 M transitions (660 MB, a 1.7 s save in the replay
 benchmark, docs/benchmarks.md "Replay persistence"), so its ~30 saves cost under a minute
 of a ~35 min run, where every 10 epochs would cost ~10 times that; an interrupt loses at most

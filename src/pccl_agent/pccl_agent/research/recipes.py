@@ -18,7 +18,7 @@ RECIPE_ROWS: dict[str, dict[str, str]] = {
 and these rows identical); ``experiments --recipe NAME`` runs the paper's grid with them."""
 RECIPE_REVISIONS: dict[str, int] = {"precise": 2}
 """The revision of each recipe's rows: 1 for the first, raised by one whenever they change
-(``tests/test_report_recipes.py`` pins the rows of each revision). Each revision's grid has
+(``tests/unit/test_report_recipes.py`` pins the rows of each revision). Each revision's grid has
 its own name (``experiments.paper_grid``), so its records never meet another revision's: a
 record is never replaced by a run of the same name, and a changed recipe would otherwise
 leave its grid unable to restore or record. 'precise' revision 1 (grid

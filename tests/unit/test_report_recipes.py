@@ -15,7 +15,7 @@ from pccl_agent.research.run_records import DEFAULT_RECORDS
 from pccl_agent.research.run_stats import Run, current_recipe, load_runs
 from pccl_agent.research.statistics import mean_std
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 PINNED_ROWS = {("precise", 2): {"dense": "precise-gain-0.25+log-reward+planar-wrist",
                                 "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"}}

@@ -15,7 +15,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-SRC = Path(__file__).parents[1] / "src"
+SRC = Path(__file__).parents[2] / "src"
 PACKAGES = ("pccl_msgs_py", "pccl_sim_bridge", "pccl_curriculum", "pccl_agent")
 
 ROS_PACKAGES = (
@@ -206,7 +206,7 @@ def test_every_module_is_classified() -> None:
     unclassified = sorted(_modules_on_disk() - classified)
     assert not unclassified, (
         f"new modules {unclassified}: add each to ROS_FREE_CORES (and MUJOCO_FREE_MODULES if "
-        "it needs no MuJoCo), ROS_ADAPTERS or WIRING_MODULES in tests/test_core_imports.py")
+        "it needs no MuJoCo), ROS_ADAPTERS or WIRING_MODULES in tests/unit/test_core_imports.py")
     gone = sorted(classified - _modules_on_disk())
     assert not gone, f"listed modules that no longer exist: {gone}"
 

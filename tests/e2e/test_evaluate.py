@@ -258,7 +258,7 @@ def test_failure_diagnosis_accounts_for_every_goal(run_dir: Path, capsys) -> Non
     and its successes agree with evaluate's on the same goal stream."""
     import importlib.util
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "diagnose_failures.py"
     spec = importlib.util.spec_from_file_location("diagnose_failures", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -286,7 +286,7 @@ def test_failure_diagnosis_descent_tells_a_near_miss_from_an_unreachable_goal() 
     from pccl_agent.task.reach import ReachTask, TaskConfig
     from pccl_sim_bridge.kinematics import UR5eKinematics
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "diagnose_failures.py"
     spec = importlib.util.spec_from_file_location("diagnose_failures", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -309,7 +309,7 @@ def test_failure_diagnosis_counts_branch_crossings_and_wrist_lag() -> None:
 
     from pccl_agent.task.wrist import couple_wrist, on_first_branch
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "diagnose_failures.py"
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "diagnose_failures.py"
     spec = importlib.util.spec_from_file_location("diagnose_failures", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)

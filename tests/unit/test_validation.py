@@ -25,7 +25,7 @@ from pccl_sim_bridge.kinematics import UR5eKinematics
 
 KIN = UR5eKinematics()
 ENVELOPE = reach_envelope(KIN)
-EXAMPLE = Path(__file__).parents[1] / "examples" / "push_and_grasp_client.py"
+EXAMPLE = Path(__file__).parents[2] / "examples" / "push_and_grasp_client.py"
 DOWN = np.array([1.0, 0.0, 0.0, 0.0])  # tool z pointing down (Rx(pi))
 UP = np.array([0.0, 0.0, 0.0, 1.0])  # identity: tool z pointing up
 

@@ -40,7 +40,7 @@ from pccl_sim_bridge.ur_bridge_core import (
     wall_duration,
 )
 
-PARAMS_FILE = Path(__file__).parents[1] / "src/pccl_sim_bridge/config/ur_bridge.yaml"
+PARAMS_FILE = Path(__file__).parents[2] / "src/pccl_sim_bridge/config/ur_bridge.yaml"
 KIN = UR5eKinematics()
 Q0 = np.array(PAPER_INITIAL_POSE)
 

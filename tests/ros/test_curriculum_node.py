@@ -31,7 +31,7 @@ from pccl_msgs_py.qos import LATCHED_QOS
 pytestmark = pytest.mark.ros
 
 MODULE = "pccl_curriculum.curriculum_node"
-PARAMS_FILE = Path(__file__).parents[1] / "src/pccl_curriculum/config/curriculum.yaml"
+PARAMS_FILE = Path(__file__).parents[2] / "src/pccl_curriculum/config/curriculum.yaml"
 LOG_ENV = {"RCUTILS_LOGGING_USE_STDOUT": "0", "RCUTILS_COLORIZED_OUTPUT": "0"}
 TIMEOUT_S = 15.0
 """Bound of every wait; discovery on loopback takes ~1.5 s, a reply milliseconds."""

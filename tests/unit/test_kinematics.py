@@ -25,7 +25,7 @@ from pccl_msgs_py.contract import JOINT_NAMES, PAPER_INITIAL_POSE, POSITION_LIMI
 from pccl_sim_bridge.kinematics import HEIGHT_CHECK_FRAMES, UR5eKinematics, canonical_quat_xyzw
 from pccl_sim_bridge.simulator import SimConfig, UR5eSim
 
-REFERENCE_CSV = Path(__file__).parent / "data" / "ur5e_fk_reference.csv"
+REFERENCE_CSV = Path(__file__).parents[1] / "data" / "ur5e_fk_reference.csv"
 POS_TOL_M = 1e-6
 ROT_TOL_RAD = 1e-6
 RZ_PI = np.diag([-1.0, -1.0, 1.0])

@@ -10,7 +10,7 @@ import pytest
 from pccl_agent.research.run_stats import _load_run as load_run
 from pccl_agent.research.run_stats import main, run_table
 
-RECORDS = Path(__file__).resolve().parents[1] / "docs" / "results" / "runs"
+RECORDS = Path(__file__).resolve().parents[2] / "docs" / "results" / "runs"
 SEED7 = [RECORDS / "paper" / name for name in ("dense-ddpg-s7", "dense-pccl-s7")]
 
 

@@ -35,7 +35,7 @@ from pccl_agent.training.rollout import run_episode
 from pccl_msgs_py.contract import PAPER_INITIAL_POSE
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
-EXAMPLE = Path(__file__).parents[1] / "examples" / "push_and_grasp_client.py"
+EXAMPLE = Path(__file__).parents[2] / "examples" / "push_and_grasp_client.py"
 DISCOVERY_TIMEOUT_S = 30.0
 RESULT_TIMEOUT_S = 30.0
 WARMUP_TRY_S = 1.0

@@ -23,7 +23,7 @@ from pccl_curriculum.schedules import (
     epsilon_curve,
 )
 
-PARAMS_FILE = Path(__file__).parents[1] / "src/pccl_curriculum/config/curriculum.yaml"
+PARAMS_FILE = Path(__file__).parents[2] / "src/pccl_curriculum/config/curriculum.yaml"
 
 
 @st.composite
