@@ -9,6 +9,10 @@ PACKAGE = "pccl_msgs_py"
 setup(
     name=PACKAGE,
     version="0.1.0",
+    # The package sits at the project root (ament_python's layout); saying so lets an
+    # editable pip install use a plain .pth entry instead of an import hook, which
+    # setuptools installs with a BuildBackendWarning.
+    package_dir={"": "."},
     packages=find_packages(exclude=["test", "tests"]),
     package_data={PACKAGE: []},
     data_files=[

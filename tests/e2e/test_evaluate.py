@@ -28,7 +28,8 @@ EPISODES = 5
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Two epochs of a small-network inproc run, evaluated every epoch on 3 goals."""
     path = tmp_path_factory.mktemp("run") / "run"
-    rc = train.main(["--transport", "inproc", "--epochs", "2", "--episodes-per-epoch", "2",
+    rc = train.main(["--preset", "paper", "--transport", "inproc", "--epochs", "2",
+                     "--episodes-per-epoch", "2",
                      "--eval-every", "1", "--eval-goals", "3", "--buffer-size", "2000",
                      "--run-dir", str(path), "--no-progress",
                      "--set", "ddpg.hidden=[32,32]", "--set", "ddpg.updates_per_epoch=4",

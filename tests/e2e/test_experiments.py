@@ -161,6 +161,7 @@ def test_tiny_grid_trains_evaluates_and_is_not_redone(tiny_grid) -> None:
         config = yaml.safe_load((run / "config.yaml").read_text())
         assert config["train"]["persist_replay"] is True  # saved while it trained ...
         assert not (run / "replay.pt").exists()  # ... and deleted once it completed
+        assert not (run / "replay").exists()
     stamps = {p: p.stat().st_mtime_ns for p in (root / grid.name).rglob("summary.json")}
     assert run_grid(grid, root, jobs=2, eval_episodes=4) == []  # nothing left to do
     assert {p: p.stat().st_mtime_ns for p in stamps} == stamps

@@ -13,12 +13,13 @@ import pytest
 import torch
 
 from pccl_agent.apps import train
+from pccl_agent.replay.buffer import ReplayFolder
 from pccl_agent.training.checkpoint import load_checkpoint
 from pccl_agent.training.machine import source_commit
 from pccl_curriculum.schedules import ScheduleConfig, epsilon_at
 
-TINY = ["--epochs", "3", "--eval-every", "3", "--eval-goals", "3", "--buffer-size", "20000",
-        "--no-progress", "--set", "train.checkpoint_every=1"]
+TINY = ["--preset", "paper", "--epochs", "3", "--eval-every", "3", "--eval-goals", "3",
+        "--buffer-size", "20000", "--no-progress", "--set", "train.checkpoint_every=1"]
 LOOSE = ["--e0", "0.4", "--em", "0.2", "--decay-epochs", "2"]
 
 
@@ -70,11 +71,10 @@ def test_ros_and_inproc_transports_give_identical_transitions(ros_domain: int,
         proc = run_train(*common, "--transport", transport, "--run-dir", str(run_dir))
         assert proc.returncode == 0, proc.stderr[-3000:]
         runs[transport] = run_dir
-    replay = {t: load_checkpoint(d / "replay.pt") for t, d in runs.items()}
-    assert replay["ros"]["size"] == replay["inproc"]["size"] > 0
-    for name, ros_value in replay["ros"]["data"].items():
-        inproc_value = np.asarray(replay["inproc"]["data"][name])
-        assert np.array_equal(np.asarray(ros_value), inproc_value), name
+    replay = {t: ReplayFolder(d / "replay").arrays() for t, d in runs.items()}
+    assert len(replay["ros"]["reward"]) == len(replay["inproc"]["reward"]) > 0
+    for name, ros_value in replay["ros"].items():
+        assert np.array_equal(ros_value, replay["inproc"][name]), name
     agents = {t: load_checkpoint(d / "checkpoint.pt")["agent"] for t, d in runs.items()}
     for name, tensor in agents["ros"]["actor"].items():
         assert torch.equal(tensor, agents["inproc"]["actor"][name]), name
@@ -93,6 +93,7 @@ def test_adaptive_curriculum_follows_training_success_on_both_transports(
     # must tighten; later epochs at 1.6, 0.8 ... show whether it follows the real successes.
     common = ["--epochs", "4", "--eval-every", "4", "--eval-goals", "2", "--buffer-size",
               "5000", "--no-progress", "--seed", "3", "--curriculum", "adaptive",
+              "--preset", "paper",
               "--e0", "3.2", "--em", "0.1", "--set", "curriculum.adaptive_window=1",
               "--set", "curriculum.adaptive_target=0.5",
               "--set", "curriculum.adaptive_factor=0.5"]
@@ -167,8 +168,8 @@ def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
     resuming it (``--resume --epochs`` more) changes nothing when the replay buffer was saved
     with the checkpoint, down to the last weight, with no epoch repeated or missing; without
     it the resumed run learns from an empty buffer and differs."""
-    common = ["--eval-every", "1", "--eval-goals", "2", "--buffer-size", "20000",
-              "--no-progress", "--transport", "inproc", "--seed", "5",
+    common = ["--preset", "paper", "--eval-every", "1", "--eval-goals", "2",
+              "--buffer-size", "20000", "--no-progress", "--transport", "inproc", "--seed", "5",
               "--set", "train.checkpoint_every=1", "--set", "train.tensorboard=false"]
 
     first_replays: dict[str, bytes] = {}
@@ -178,9 +179,10 @@ def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
         first = run_train(*common, "--epochs", "1", "--run-dir", str(run_dir),
                           "--set", f"train.persist_replay={str(persist).lower()}")
         assert first.returncode == 0, first.stderr[-2000:]
-        assert (run_dir / "replay.pt").exists() == persist
+        assert bool(ReplayFolder(run_dir / "replay").segments()) == persist
         if persist:  # the epoch-1 replay, for the stale-replay check below
-            first_replays[name] = (run_dir / "replay.pt").read_bytes()
+            first_replays[name] = {p.name: p.read_bytes()
+                                   for p in (run_dir / "replay").iterdir()}
         again = run_train("--resume", str(run_dir), "--epochs", "2", "--no-progress")
         assert again.returncode == 0, again.stderr[-2000:]
         return run_dir
@@ -215,22 +217,28 @@ def test_a_run_resumed_with_its_persisted_replay_ends_as_an_unbroken_run(
 
     assert resumes(unbroken) == []
     this_code = source_commit()
-    assert resumes(persisted) == [{"epoch": 1, "env_steps": int(persisted_rows[0]["env_steps"]),
-                                   "replay_restored": True, **this_code}]
-    assert [r["replay_restored"] for r in resumes(lost)] == [False]
+    steps_at_1 = int(persisted_rows[0]["env_steps"])
+    assert resumes(persisted) == [{"epoch": 1, "env_steps": steps_at_1,
+                                   "replay_restored": True,
+                                   "transitions_restored": steps_at_1, **this_code}]
+    assert [(r["replay_restored"], r["transitions_restored"])
+            for r in resumes(lost)] == [(False, 0)]
 
-    # A replay older than its checkpoint (a kill between the two writes) is refused, and the
-    # refused resume changes nothing: the persisted run's epoch-2 checkpoint beside its
-    # epoch-1 replay.
+    # A replay that does not go with its checkpoint (a segment missing: deleted, or a
+    # checkpoint copied from elsewhere) is refused, and the refused resume changes nothing:
+    # the persisted run's epoch-2 checkpoint beside its epoch-1 replay only.
     stale = persisted
-    assert (stale / "replay.pt").read_bytes() != first_replays["persisted"]
-    (stale / "replay.pt").write_bytes(first_replays["persisted"])
-    before = {p.name: p.read_bytes() for p in stale.iterdir() if p.is_file()}
+    replay_dir = stale / "replay"
+    assert set(first_replays["persisted"]) < {p.name for p in replay_dir.iterdir()}
+    for path in replay_dir.iterdir():
+        if path.name not in first_replays["persisted"]:
+            path.unlink()
+    before = {p.relative_to(stale): p.read_bytes() for p in stale.rglob("*") if p.is_file()}
     refused = run_train("--resume", str(stale), "--epochs", "3", "--no-progress")
     assert refused.returncode == 2
-    assert "replay.pt was not saved with" in refused.stderr
-    for name in ("checkpoint.pt", "replay.pt", "metrics.csv"):
-        assert (stale / name).read_bytes() == before[name], name
+    assert "does not go with" in refused.stderr and "are missing" in refused.stderr
+    after = {p.relative_to(stale): p.read_bytes() for p in stale.rglob("*") if p.is_file()}
+    assert after == before
 
 
 def test_goal_distance_step_scaling_trains_and_its_replay_holds_the_scaled_steps(
@@ -241,16 +249,16 @@ def test_goal_distance_step_scaling_trains_and_its_replay_holds_the_scaled_steps
     from pccl_msgs_py.contract import POSITION_LIMITS
 
     run_dir = tmp_path / "scaled"
-    proc = run_train("--epochs", "2", "--eval-every", "2", "--eval-goals", "2",
-                     "--buffer-size", "5000", "--no-progress", "--transport", "inproc",
-                     "--set", "train.persist_replay=true", "--run-dir", str(run_dir),
+    proc = run_train("--preset", "paper", "--epochs", "2", "--eval-every", "2",
+                     "--eval-goals", "2", "--buffer-size", "5000", "--no-progress",
+                     "--transport", "inproc", "--run-dir", str(run_dir),
                      "--set", "task.step_scaling=goal_distance",
                      "--set", "task.goal_error_features=true",
                      "--set", "task.goal_error_units=direction",
                      "--set", "task.step_gain=0.2")  # scaled below pi/6 under ~2.6 m + rad
     assert proc.returncode == 0, proc.stderr[-3000:]
-    data = {k: np.asarray(v) for k, v in load_checkpoint(run_dir / "replay.pt")["data"].items()}
-    size = int(load_checkpoint(run_dir / "replay.pt")["size"])
+    data = ReplayFolder(run_dir / "replay").arrays()  # persisted by default
+    size = len(data["reward"])
     task = ReachTask(TaskConfig(step_scaling="goal_distance", step_gain=0.2))
     state, next_state = data["state"][:size], data["next_state"][:size]
     tool7 = task.decode_pose(state[:, :task.goal_dim])
@@ -278,8 +286,12 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
     assert precise.task.wrist_coupling_rule == precise.goals.wrist_coupling_rule == "planar"
     assert precise.train.epochs == 1500 and precise.curriculum.decay_epochs == 500
     assert precise.curriculum.e0 == 0.15  # the paper's dense start stays
-    paper = train.resolve_config(train.build_parser().parse_args([]))
+    # precise is what train trains without flags; the paper's recipe is one flag away
+    assert train.resolve_config(train.build_parser().parse_args([])).to_dict() == \
+        precise.to_dict()
+    paper = train.resolve_config(train.build_parser().parse_args(["--preset", "paper"]))
     assert paper.task.step_scaling == "fixed" and paper.curriculum.em == 0.05
+    assert paper.train.epochs == 3000 and paper.to_dict() != precise.to_dict()
     cfg = tmp_path / "c.yaml"
     cfg.write_text("curriculum: {em: 0.03}\n")
     layered = train.resolve_config(train.build_parser().parse_args(
@@ -288,7 +300,8 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
     assert layered.task.step_scaling == "goal_distance"
     # the --set form resolves to the same config, and so does the ablation row it came from
     via_set = train.resolve_config(train.build_parser().parse_args(
-        [arg for item in preset_set_items("precise") for arg in ("--set", item)]))
+        ["--preset", "paper",
+         *[arg for item in preset_set_items("precise") for arg in ("--set", item)]]))
     assert via_set.to_dict() == precise.to_dict()
     from pccl_agent.config import PRESET_EPOCHS
     from pccl_agent.research.experiments import RESUME_SETS, RunSpec
@@ -339,7 +352,7 @@ def test_an_unknown_preset_is_refused_by_the_parser(capsys) -> None:
 def test_a_free_wrist_may_chase_the_papers_coupled_goals_but_not_the_reverse(
         tmp_path: Path, capsys) -> None:
     free = train.resolve_config(train.build_parser().parse_args(
-        ["--set", "task.wrist_coupling=false"]))
+        ["--preset", "paper", "--set", "task.wrist_coupling=false"]))
     assert not free.task.wrist_coupling and free.goals.wrist_coupling  # paper's goals
     assert train.main(["--transport", "inproc", *TINY, *LOOSE, "--run-dir",
                        str(tmp_path / "free"), "--set", "task.wrist_coupling=false"]) == 0

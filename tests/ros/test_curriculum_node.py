@@ -174,7 +174,7 @@ def test_invalid_parameter_refuses_to_start(ros_domain: int, node_processes,
                                             override: str, name: str) -> None:
     proc = node_processes.start(MODULE, "--ros-args", "-p", override, env=LOG_ENV)
     _, err = proc.communicate(timeout=TIMEOUT_S)
-    assert proc.returncode == 1, err
+    assert proc.returncode == 2, err
     (line,) = [x for x in err.splitlines() if "refusing to start" in x]
     assert re.search(rf"\b{name}\b", line), line
 

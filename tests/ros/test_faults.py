@@ -40,7 +40,8 @@ def wait_for_epochs(run_dir: Path, n: int, proc: subprocess.Popen, timeout_s: fl
 
 def start_train(run_dir: Path, epochs: int) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "pccl_agent.apps.train", "--attach", "--epochs", str(epochs),
+        [sys.executable, "-m", "pccl_agent.apps.train", "--preset", "paper", "--attach",
+         "--epochs", str(epochs),
          "--e0", "0.4", "--em", "0.2", "--decay-epochs", "4", "--episodes-per-epoch", "3",
          "--eval-every", "100", "--eval-goals", "2", "--buffer-size", "20000", "--no-progress",
          "--run-dir", str(run_dir), "--set", "train.arm_timeout_s=2.0",
@@ -104,8 +105,8 @@ def test_curriculum_restart_republishes_and_no_epoch_uses_a_stale_epsilon(
 def test_trainer_sigkilled_mid_epoch_resumes_from_the_last_complete_checkpoint(
         tmp_path: Path) -> None:
     run_dir = tmp_path / "killed"
-    args = [sys.executable, "-m", "pccl_agent.apps.train", "--transport", "inproc",
-            "--epochs", "40",
+    args = [sys.executable, "-m", "pccl_agent.apps.train", "--preset", "paper",
+            "--transport", "inproc", "--epochs", "40",
             "--episodes-per-epoch", "3", "--eval-every", "100", "--eval-goals", "2",
             "--buffer-size", "20000", "--no-progress", "--run-dir", str(run_dir),
             "--set", "train.checkpoint_every=2", "--set", "ddpg.hidden=[64,64]"]
@@ -134,8 +135,9 @@ def test_sigterm_stops_training_and_the_nodes_it_started(ros_domain: int,
     """`kill <train>` must not leave its sim and curriculum nodes answering on the domain."""
     run_dir = tmp_path / "run"
     train = subprocess.Popen(
-        [sys.executable, "-m", "pccl_agent.apps.train", "--epochs", "200", "--e0", "0.4", "--em",
-         "0.2", "--decay-epochs", "4", "--episodes-per-epoch", "2", "--eval-every", "1000",
+        [sys.executable, "-m", "pccl_agent.apps.train", "--preset", "paper", "--epochs", "200",
+         "--e0", "0.4", "--em", "0.2", "--decay-epochs", "4", "--episodes-per-epoch", "2",
+         "--eval-every", "1000",
          "--buffer-size", "20000", "--no-progress", "--run-dir", str(run_dir),
          "--set", "train.checkpoint_every=1"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

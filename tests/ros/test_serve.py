@@ -50,7 +50,8 @@ DOWN = (1.0, 0.0, 0.0, 0.0)
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One epoch of a small-network inproc run: a real (if untrained) checkpoint."""
     path = tmp_path_factory.mktemp("serve") / "run"
-    rc = train.main(["--transport", "inproc", "--epochs", "1", "--episodes-per-epoch", "1",
+    rc = train.main(["--preset", "paper", "--transport", "inproc", "--epochs", "1",
+                     "--episodes-per-epoch", "1",
                      "--eval-every", "1", "--eval-goals", "1", "--buffer-size", "1000",
                      "--run-dir", str(path), "--no-progress",
                      "--set", "ddpg.hidden=[32,32]", "--set", "ddpg.updates_per_epoch=2",
@@ -447,7 +448,7 @@ def test_serve_with_its_own_sim_queues_rejects_and_serves_the_example(
         _, err = proc.communicate(timeout=20)
     except subprocess.TimeoutExpired:
         pytest.fail("serve ignored SIGTERM")
-    assert proc.returncode == 0, err[-3000:]
+    assert proc.returncode == serve.EXIT_INTERRUPTED, err[-3000:]
     started = re.search(r"started sim_node \(pid (\d+)\)", err)
     assert started, err[-3000:]
     assert not Path(f"/proc/{started.group(1)}").exists(), "the sim child outlived serve"
@@ -518,7 +519,7 @@ def test_serve_attached_to_a_running_arm_preempts(run_dir: Path, policy: Trained
     finally:
         client.close()
     _, err = node_processes.stop(proc)
-    assert proc.returncode == 0, err[-3000:]
+    assert proc.returncode == serve.EXIT_INTERRUPTED, err[-3000:]
 
 
 @pytest.mark.ros

@@ -31,6 +31,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_msgs_py.contract",
     "pccl_msgs_py.arm",
     "pccl_msgs_py.wire",  # rclpy only inside its fallback, imported late
+    "pccl_msgs_py.exit_codes",
     "pccl_sim_bridge",
     "pccl_sim_bridge.description",
     "pccl_sim_bridge.kinematics",
@@ -84,6 +85,9 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.research.statistics",
     "pccl_msgs_py.coercion",
     "pccl_sim_bridge.sim_config",
+    "pccl_sim_bridge.clamping",
+    "pccl_sim_bridge.arm_batch",  # MuJoCo only for the dynamic mode, imported late
+    "pccl_agent.training.batch_rollout",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
 

@@ -63,8 +63,8 @@ def test_train_refuses_a_run_folder_in_use_and_touches_nothing(tmp_path: Path) -
     child = hold_in_child(run_dir)
     try:
         proc = subprocess.run(
-            [sys.executable, "-m", "pccl_agent.apps.train", "--transport", "inproc",
-             "--epochs", "1",
+            [sys.executable, "-m", "pccl_agent.apps.train", "--preset", "paper",
+             "--transport", "inproc", "--epochs", "1",
              "--no-progress", "--run-dir", str(run_dir)],
             capture_output=True, text=True, timeout=120)
         resumed = subprocess.run(

@@ -25,7 +25,9 @@ def test_each_resume_is_added_with_its_replay_and_origin(tmp_path: Path,
     second = small_trainer(tmp_path, epochs=2, persist_replay=True)
     second.restore(origin={"commit": "c0ffee", "dirty": False})
     assert second.resumes == [{"epoch": 1, "env_steps": first.env_steps,
-                               "replay_restored": True, "commit": "c0ffee", "dirty": False}]
+                               "replay_restored": True,
+                               "transitions_restored": first.env_steps,
+                               "commit": "c0ffee", "dirty": False}]
     second.run()
     # resumed again without the replay (not persisted by this config): the buffer starts
     # empty, and the history says so after the earlier entry
@@ -33,7 +35,7 @@ def test_each_resume_is_added_with_its_replay_and_origin(tmp_path: Path,
     third.restore()
     assert third.resumes[0] == second.resumes[0]
     assert third.resumes[1] == {"epoch": 2, "env_steps": second.env_steps,
-                                "replay_restored": False}
+                                "replay_restored": False, "transitions_restored": 0}
     assert len(third.buffer) == 0
     result = third.run()
     assert [r["epoch"] for r in result["resumes"]] == [1, 2]
@@ -43,7 +45,7 @@ def test_each_resume_is_added_with_its_replay_and_origin(tmp_path: Path,
 def test_a_replay_file_is_not_restored_when_the_config_does_not_persist_it(
         tmp_path: Path, small_trainer) -> None:
     small_trainer(tmp_path, epochs=1, persist_replay=True).run()
-    assert (tmp_path / "replay.pt").exists()
+    assert list((tmp_path / "replay").glob("*.pt"))
     resumed = small_trainer(tmp_path, epochs=2, persist_replay=False)
     resumed.restore()
     assert resumed.resumes[-1]["replay_restored"] is False and len(resumed.buffer) == 0

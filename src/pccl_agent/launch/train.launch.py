@@ -49,5 +49,6 @@ def generate_launch_description() -> LaunchDescription:
         # The agent reads its own YAML (--config); --attach: the nodes above are the graph.
         # The curriculum node's schedule comes from its params file: keep the two in step.
         Node(package="pccl_agent", executable="train", namespace=namespace, output="screen",
-             arguments=["--attach", "--config", config, "--arm-mode", arm_mode]),
+             arguments=["--preset", "paper", "--attach", "--config", config,
+                        "--arm-mode", arm_mode]),  # train.yaml holds the paper's recipe
     ])

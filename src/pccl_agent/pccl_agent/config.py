@@ -8,7 +8,9 @@ The resolved config is written to the run folder and is all ``--resume`` needs.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
+import re
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,6 +77,12 @@ Left out, measured worse or no
 better: epsilon relabelling, input normalization, e_m = 0.01, a free wrist_1, first-branch
 goals, random starts and failed-goal retries."""
 
+DEFAULT_PRESET = "precise"
+"""What ``train`` trains without ``--preset``: the best recipe measured (0.99 dense and 0.95
+sparse at 2 cm over ten seeds, against the paper's 0.37 at 5 cm); ``--preset paper`` is the
+paper's. The dataclass defaults stay the paper's, so a config file or a ``--resume`` means
+the same thing whatever this names."""
+
 PRESET_REWARD_OVERRIDES: dict[str, dict[str, dict[str, dict[str, Any]]]] = {
     "precise": {
         "dense": {"task": {"dense_shape": "log"}},
@@ -101,11 +109,16 @@ def preset_overrides(name: str, reward: str = "dense") -> dict[str, dict[str, An
     if name not in PRESETS:
         raise ConfigError(f"unknown preset '{name}'; known: {sorted(PRESETS)}")
     out = {section: dict(fields) for section, fields in PRESETS[name].items()}
-    for section, fields in PRESET_REWARD_OVERRIDES.get(name, {}).get(reward, {}).items():
+    by_reward = PRESET_REWARD_OVERRIDES.get(name, {})
+    # (a reward of the wrong type, from a file not yet checked, adds nothing: the file's
+    # own check then names it)
+    extra = by_reward.get(reward, {}) if isinstance(reward, str) else {}
+    paper_reward = isinstance(reward, str) and reward in PAPER_CURRICULUM
+    for section, fields in extra.items():
         out.setdefault(section, {}).update(fields)
     epochs = out.get("train", {}).get("epochs")
     curriculum = out.setdefault("curriculum", {})
-    if epochs is not None and "decay_epochs" not in curriculum and reward in PAPER_CURRICULUM:
+    if epochs is not None and "decay_epochs" not in curriculum and paper_reward:
         curriculum["decay_epochs"] = scaled_decay_epochs(reward, epochs)
     if not curriculum:
         del out["curriculum"]
@@ -146,8 +159,11 @@ class TrainConfig:
     """Replay capacity in transitions (Table I: 5e6); memory is committed as it fills."""
     checkpoint_every: int = 10
     """Write an atomic checkpoint every this many epochs (and at the end)."""
-    persist_replay: bool = False
-    """Also save the replay buffer with each checkpoint, so a resume keeps its experience."""
+    persist_replay: bool = True
+    """Save the replay buffer with each checkpoint (``<run>/replay/``: only the transitions
+    added since the last checkpoint are written, ~220 B each), so ``--resume`` continues
+    with the experience it had, exactly as an unbroken run would; false resumes from an
+    empty buffer (a different experiment, and ``summary.json`` says so)."""
     run_dir: str = ""
     """Run folder; empty = runs/<date>-<reward>-<curriculum>-s<seed>."""
     arm_timeout_s: float = 10.0
@@ -159,6 +175,11 @@ class TrainConfig:
     arm_recovery_timeout_s: float = 120.0
     """When the arm or curriculum goes silent mid-run: how long to wait for it to come back
     (the broken episode is dropped) before stopping with exit code 3; 0 = stop at once."""
+    num_arms: int = 1
+    """inproc transport: simulated arms stepped together, one batched policy forward pass for
+    all of them per step (training episodes and evaluation goals run num_arms at a time).
+    Results are deterministic for a given num_arms; 1 steps one arm at a time (the ros
+    transport's only choice: a real arm is one arm)."""
     random_start_fraction: float = 0.0
     """Share of training episodes that start from a random reachable pose (drawn like a
     goal) instead of the initial pose; the arm is driven there first in joint moves of at
@@ -198,6 +219,14 @@ class TrainConfig:
         if self.arm_recovery_timeout_s < 0 or not math.isfinite(self.arm_recovery_timeout_s):
             raise ValueError(f"arm_recovery_timeout_s must be >= 0, got "
                              f"{self.arm_recovery_timeout_s}")
+        if self.num_arms < 1:
+            raise ValueError(f"num_arms must be >= 1, got {self.num_arms}")
+        if self.num_arms > 1 and self.transport != "inproc":
+            raise ValueError("num_arms > 1 needs transport 'inproc': over ROS the trainer "
+                             "drives one arm")
+        if self.num_arms > 1 and self.random_start_fraction > 0:
+            raise ValueError("random_start_fraction needs num_arms 1 (batched arms start "
+                             "at the initial pose)")
         if not 0.0 <= self.random_start_fraction <= 1.0:  # also refuses NaN
             raise ValueError(f"random_start_fraction must be in [0, 1], got "
                              f"{self.random_start_fraction}")
@@ -230,29 +259,44 @@ class ExperimentConfig:
     replay: ReplayConfig = field(default_factory=ReplayConfig)
 
     def validate(self) -> ExperimentConfig:
-        """Validate every section; errors are prefixed with the section name."""
+        """Check every section and the cross-section rules, so a run never starts half-valid.
+
+        Returns:
+            ``self``, valid.
+
+        Raises:
+            ConfigError: one line, ``SECTION: FIELD must be ...``, led by the config file
+                that set the field where a file did (``load_yaml`` + ``apply_overrides``).
+        """
         for section in dataclasses.fields(self):
             try:
                 getattr(self, section.name).validate()
             except ValueError as exc:
-                raise ConfigError(f"{section.name}: {exc}") from exc
+                message = " ".join(str(exc).split())
+                keys = [f"{section.name}.{name}" for name in re.findall(r"\w+", message)]
+                raise ConfigError(_sourced(self, keys, f"{section.name}: {message}")) from exc
         # A free wrist_1 can still reach the paper's coupled goals (they are a subset);
         # the reverse is not true.
         if self.task.wrist_coupling and not self.goals.wrist_coupling:
-            raise ConfigError("task.wrist_coupling is on but goals.wrist_coupling is off: a "
-                              "coupled arm cannot reach uncoupled goals (turn both off, or "
-                              "only task.wrist_coupling to drive all six joints towards the "
-                              "paper's goals)")
+            raise ConfigError(_sourced(
+                self, ["task.wrist_coupling", "goals.wrist_coupling"],
+                "task.wrist_coupling is on but goals.wrist_coupling is off: a coupled arm "
+                "cannot reach uncoupled goals (turn both off, or only task.wrist_coupling "
+                "to drive all six joints towards the paper's goals)"))
         if (self.task.wrist_coupling and self.goals.wrist_coupling
                 and self.task.wrist_coupling_rule != self.goals.wrist_coupling_rule):
-            raise ConfigError(f"task.wrist_coupling_rule '{self.task.wrist_coupling_rule}' and "
-                              f"goals.wrist_coupling_rule '{self.goals.wrist_coupling_rule}' "
-                              "differ: the arm could not reach its own goals (set both)")
+            raise ConfigError(_sourced(
+                self, ["task.wrist_coupling_rule", "goals.wrist_coupling_rule"],
+                f"task.wrist_coupling_rule '{self.task.wrist_coupling_rule}' and "
+                f"goals.wrist_coupling_rule '{self.goals.wrist_coupling_rule}' differ: the "
+                "arm could not reach its own goals (set both)"))
         if self.task.step_scaling == "goal_distance" and self.replay.her_strategy != "none":
-            raise ConfigError("task.step_scaling 'goal_distance' cannot be combined with "
-                              f"replay.her_strategy '{self.replay.her_strategy}': the step an "
-                              "action means depends on the goal, so a relabelled goal would "
-                              "change the stored action's meaning")
+            raise ConfigError(_sourced(
+                self, ["task.step_scaling", "replay.her_strategy"],
+                "task.step_scaling 'goal_distance' cannot be combined with "
+                f"replay.her_strategy '{self.replay.her_strategy}': the step an action means "
+                "depends on the goal, so a relabelled goal would change the stored action's "
+                "meaning"))
         return self
 
     @property
@@ -266,7 +310,20 @@ class ExperimentConfig:
 
 
 class ConfigError(ValueError):
-    """A configuration that cannot run; the message names the field."""
+    """A configuration that cannot run; the message is one line naming the key (and file)."""
+
+
+SOURCES_ATTR = "_config_sources"
+"""Where ``apply_overrides`` notes, on the config object (not a dataclass field, so it is never
+saved), which file set which key to which value, so ``validate`` can name the file."""
+
+
+class ConfigFile(dict):
+    """A config file's sections as ``load_yaml`` read them, remembering the file's path so
+    that errors about its keys can name it; otherwise a plain dict."""
+
+    source: str = ""
+    """The path the mapping was read from."""
 
 
 def _plain(value: Any) -> Any:
@@ -275,6 +332,52 @@ def _plain(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
     return value
+
+
+def _found(value: Any) -> str:
+    """What a user wrote, in words: ``a list``, ``the number 5``, ``the string 'x'``."""
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, (list, tuple)):
+        return f"a list {_short(list(value))}"
+    if isinstance(value, bool) or value is None:
+        return f"{yaml.safe_dump(value).splitlines()[0]}"
+    if isinstance(value, (int, float)):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {_short(value)}"
+    return f"a {type(value).__name__}"
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters, so a message stays one readable line."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _prefixed(source: str, message: str) -> str:
+    """``source: message`` where a file is known, else ``message``."""
+    return f"{source}: {message}" if source else message
+
+
+def _sourced(config: ExperimentConfig, keys: list[str], message: str) -> str:
+    """``message`` led by the file that set the first of ``keys`` still holding its value."""
+    sources: dict[str, tuple[str, Any]] = getattr(config, SOURCES_ATTR, {})
+    for key in keys:
+        if key not in sources:
+            continue
+        source, value = sources[key]
+        section, _, name = key.partition(".")
+        if getattr(getattr(config, section), name, None) == value:
+            return _prefixed(source, message)
+    return message
+
+
+def _unknown(kind: str, name: Any, known: list[str], prefix: str = "") -> str:
+    """``unknown KIND 'NAME'``, with the closest known name or else the known names."""
+    close = difflib.get_close_matches(str(name), known, n=1)
+    hint = f"did you mean '{prefix}{close[0]}'?" if close else f"known: {', '.join(known)}"
+    return f"{prefix}{name}: unknown {kind}; {hint}"
 
 
 def _coerce(section: str, name: str, value: Any, hint: Any) -> Any:
@@ -308,41 +411,105 @@ def _check_retired(where: str, value: Any) -> None:
 
 
 def apply_overrides(config: ExperimentConfig, overrides: dict[str, Any]) -> ExperimentConfig:
-    """Set ``{section: {field: value}}`` on ``config``; unknown names are errors."""
+    """Set ``{section: {field: value}}`` on ``config``, refusing what no field can take.
+
+    Args:
+        config: the config to change in place.
+        overrides: sections of field values; a ``ConfigFile`` (from ``load_yaml``) makes each
+            error name its file, and each key it sets is noted so that ``validate`` can name
+            the file too.
+
+    Returns:
+        ``config``.
+
+    Raises:
+        ConfigError: one line naming the file (where known), the key path, what was expected
+            and what was found; an unknown name comes with the closest known one.
+    """
+    source = getattr(overrides, "source", "")
     if not isinstance(overrides, dict):
-        raise ConfigError(f"a config file must be a mapping of sections, got {type(overrides)}")
-    sections = {f.name: f for f in dataclasses.fields(config)}
+        raise ConfigError(_prefixed(source, "expected a mapping of config sections, found "
+                                            f"{_found(overrides)}"))
+    sections = [f.name for f in dataclasses.fields(config)]
+    noted: dict[str, tuple[str, Any]] = getattr(config, SOURCES_ATTR, {})
     for section, values in overrides.items():
         if section not in sections:
-            raise ConfigError(f"unknown config section '{section}'; known: {sorted(sections)}")
+            raise ConfigError(_prefixed(source, _unknown("config section", section, sections)))
         if not isinstance(values, dict):
-            raise ConfigError(f"config section '{section}' must be a mapping")
+            raise ConfigError(_prefixed(source, f"{section}: expected a mapping of {section} "
+                                                f"fields, found {_found(values)}"))
         target = getattr(config, section)
         hints = typing.get_type_hints(type(target))
-        known = {f.name for f in dataclasses.fields(target)}
+        known = [f.name for f in dataclasses.fields(target)]
         for name, value in values.items():
-            if f"{section}.{name}" in RETIRED_OPTIONS:
-                _check_retired(f"{section}.{name}", value)
+            key = f"{section}.{name}"
+            if key in RETIRED_OPTIONS:
+                try:
+                    _check_retired(key, value)
+                except ConfigError as exc:
+                    raise ConfigError(_prefixed(source, str(exc))) from exc
                 continue
             if name not in known:
-                raise ConfigError(f"unknown field '{section}.{name}'; known: {sorted(known)}")
-            setattr(target, name, _coerce(section, name, value, hints[name]))
+                raise ConfigError(_prefixed(source, _unknown("field", name, known,
+                                                             f"{section}.")))
+            try:
+                setattr(target, name, _coerce(section, name, value, hints[name]))
+            except ConfigError as exc:
+                raise ConfigError(_prefixed(source, str(exc))) from exc
+            if source:
+                noted[key] = (source, getattr(target, name))
+            else:
+                noted.pop(key, None)
+    object.__setattr__(config, SOURCES_ATTR, noted)
     return config
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML config file; malformed YAML is a ConfigError naming the file."""
+    """Read a YAML config file, refusing any shape but sections of fields up front.
+
+    Args:
+        path: the file.
+
+    Returns:
+        A ``ConfigFile`` (a dict of section -> dict of field values) that remembers ``path``;
+        an empty file or an empty section (``task:``) reads as empty.
+
+    Raises:
+        ConfigError: one line naming the file: it cannot be read, is not YAML (with the line
+            and column), or is not a mapping of mappings.
+    """
     try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ConfigError(f"cannot read config file {path}: {exc}") from exc
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise ConfigError(f"{path}: cannot read the config file: {reason}") from exc
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ConfigError(f"config file {path} is not valid YAML: {exc}") from exc
-    return data or {}
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
+        raise ConfigError(f"{path}: not valid YAML{where}: {problem}") from exc
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of config sections (train:, task:, "
+                          f"...), found {_found(data)}")
+    out = ConfigFile()
+    out.source = str(path)
+    for section, values in data.items():
+        if values is None:
+            values = {}
+        if not isinstance(values, dict):
+            raise ConfigError(f"{path}: {section}: expected a mapping of {section} fields, "
+                              f"found {_found(values)}")
+        out[section] = dict(values)
+    return out
 
 
 def paper_defaults_for(reward: str) -> dict[str, Any]:
     """The paper's curriculum section for ``reward`` (dense or sparse)."""
-    return dict(PAPER_CURRICULUM[reward]) if reward in PAPER_CURRICULUM else {}
+    # (a reward of the wrong type, from a file not yet checked, gets none: the file's own
+    # check then names it)
+    known = isinstance(reward, str) and reward in PAPER_CURRICULUM
+    return dict(PAPER_CURRICULUM[reward]) if known else {}

@@ -36,7 +36,7 @@ from rclpy.node import Node
 from rclpy.utilities import remove_ros_args
 from std_msgs.msg import Float64, Float64MultiArray, Int64, MultiArrayDimension
 
-from pccl_curriculum.schedules import ScheduleConfig, epsilon_at
+from pccl_curriculum.schedules import KINDS, ScheduleConfig, epsilon_at
 from pccl_msgs_py.contract import (
     CURRICULUM_LAYOUT_LABEL,
     CURRICULUM_TOPIC,
@@ -44,6 +44,7 @@ from pccl_msgs_py.contract import (
     EPSILON_TOPIC,
     TRAIN_SUCCESS_TOPIC,
 )
+from pccl_msgs_py.exit_codes import EXIT_OK, EXIT_USAGE
 from pccl_msgs_py.params import InvalidParameterError, declare_config, describe_config
 from pccl_msgs_py.qos import LATCHED_QOS
 from pccl_msgs_py.spinning import make_executor, spin_until_shutdown
@@ -165,8 +166,15 @@ def format_help(prog: str = "python -m pccl_curriculum.curriculum_node") -> str:
         "training success rate of every earlier epoch, latched by the agent).",
         "Floats need a decimal point (e0:=1.0, not e0:=1); parameters are read at startup.",
         "",
+        f"kind is one of: {', '.join(KINDS)}.",
         "power: eps(k) = em + ((s - k)/s)^alpha (e0 - em) for 0 <= k <= s (s = decay_epochs),",
-        "then em; linear is power with alpha = 1; constant is em from epoch 0 (the baseline).",
+        "then em; linear is power with alpha = 1; exponential falls geometrically to em at s;",
+        "step drops (e0 - em)/steps at equal intervals; constant is em from epoch 0 (the",
+        "baseline); adaptive multiplies epsilon by adaptive_factor whenever the last",
+        "adaptive_window epochs at it reached adaptive_target training success.",
+        "",
+        "Exit codes: 0 stopped by SIGINT/SIGTERM or --help, 2 unexpected arguments or an",
+        "invalid parameter (docs/exit-codes.md).",
     ]
     return "\n".join(lines)
 
@@ -174,23 +182,23 @@ def format_help(prog: str = "python -m pccl_curriculum.curriculum_node") -> str:
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until Ctrl-C or SIGTERM; return the process exit status.
 
-    ``args`` is a full argv (program name first), ``sys.argv`` when None. Exit status 0 after
-    a normal stop or ``--help``, 1 for an invalid parameter, 2 for unexpected or malformed
-    arguments.
+    ``args`` is a full argv (program name first), ``sys.argv`` when None. Exit status
+    (``pccl_msgs_py.exit_codes``) 0 after a normal stop or ``--help``, 2 for an invalid
+    parameter or unexpected or malformed arguments.
     """
     argv = list(sys.argv if args is None else args)
     try:
         user_args = remove_ros_args(argv)[1:]
     except Exception as exc:  # rcl's parse error type lives in a private module
         print(f"invalid ROS arguments: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     if any(a in ("-h", "--help") for a in user_args):
         print(format_help())
-        return 0
+        return EXIT_OK
     if user_args:
         print(f"unexpected arguments {user_args}; parameters go after --ros-args -p "
               "(NAME:=VALUE); see --help", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     rclpy.init(args=argv)
     node: CurriculumNode | None = None
     try:
@@ -200,7 +208,7 @@ def main(args: Sequence[str] | None = None) -> int:
         # passes of the ROS tests under load); this loop checks rclpy.ok before each spin.
         spin_until_shutdown(make_executor(node))
     except CurriculumConfigError:
-        return 1  # already logged by the node, naming the parameter
+        return EXIT_USAGE  # already logged by the node, naming the parameter
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:  # rclpy's own error type has no public name
@@ -211,7 +219,7 @@ def main(args: Sequence[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

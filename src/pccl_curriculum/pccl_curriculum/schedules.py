@@ -60,7 +60,7 @@ class ScheduleConfig:
     """
 
     kind: str = "power"
-    """Schedule shape: power (the paper's), linear, exponential, step or constant."""
+    """Schedule shape: power (the paper's), linear, exponential, step, constant or adaptive."""
     e0: float = 0.15
     """Initial precision (m and rad) at epoch 0; must be > 0 and >= em."""
     em: float = 0.05

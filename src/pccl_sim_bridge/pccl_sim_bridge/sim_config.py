@@ -26,8 +26,9 @@ MODES = ("dynamic", "kinematic")
 class SimConfig:
     """Simulator settings; the sim node declares one ROS parameter per field."""
 
-    mode: str = "dynamic"
-    """'dynamic' (servos, gravity, settling) or 'kinematic' (ideal tracking)."""
+    mode: str = "kinematic"
+    """'kinematic' (ideal tracking; what train and serve start by default, so a standalone
+    sim_node is the same arm) or 'dynamic' (servos, gravity, settling)."""
     control_period: float = 0.6
     """Most simulated seconds one step may take (s). Must cover a full pi/6 move within the
     velocity and acceleration limits (0.35 s at the defaults) plus settling."""

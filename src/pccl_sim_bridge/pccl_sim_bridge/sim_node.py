@@ -85,11 +85,15 @@ class SimArmNode(ContractNodeMixin, Node):
 
 
 def build_arg_parser() -> argparse.ArgumentParser:
+    """The node's own flags (no abbreviations), its help listing every ROS parameter."""
     parser = argparse.ArgumentParser(
         prog="sim_node",
+        allow_abbrev=False,
         description=describe_config(SimConfig, "Simulated UR5e arm node (MuJoCo, lockstep).")
         + "\n  idle_publish_hz (default 10.0)"
         "\n      State rate while no command arrives (0 = off).",
+        epilog="Exit codes: 0 stopped by SIGINT/SIGTERM, 2 bad arguments or a bad parameter "
+               "(docs/exit-codes.md).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--namespace", default="",

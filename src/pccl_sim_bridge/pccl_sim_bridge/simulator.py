@@ -22,6 +22,7 @@ from pccl_msgs_py.contract import (
     NUM_JOINTS,
     validate_joint_vector,
 )
+from pccl_sim_bridge.clamping import clamp_setpoint
 from pccl_sim_bridge.description import ur5e_urdf_path
 from pccl_sim_bridge.sim_config import SimConfig, move_duration
 
@@ -38,19 +39,6 @@ class StepReport:
     limit_clamped: bool  # some setpoint would have crossed a joint limit
     settled: bool  # dynamic: joints reached the setpoint within tolerance in time
     sim_time: float  # simulated seconds this step took
-
-
-def clamp_setpoint(setpoint: np.ndarray, increment: np.ndarray, max_step: float,
-                   limits: np.ndarray) -> tuple[np.ndarray, bool, bool]:  # hot path
-    """New setpoint from ``increment`` (6,): cut to +-max_step, then into ``limits`` (6, 2).
-
-    Returns (setpoint, step_clamped, limit_clamped). Limits clamp, never wrap: an elbow at
-    3.1 asked for +0.2 stops at pi, it does not jump to -pi.
-    """
-    cut = np.minimum(np.maximum(increment, -max_step), max_step)
-    raw = setpoint + cut
-    clamped = np.minimum(np.maximum(raw, limits[:, 0]), limits[:, 1])
-    return clamped, bool((cut != increment).any()), bool((clamped != raw).any())
 
 
 class UR5eSim:

@@ -510,11 +510,15 @@ class UrBridgeNode(ContractNodeMixin, Node):
 
 
 def build_arg_parser() -> argparse.ArgumentParser:
+    """The node's own flags (no abbreviations), its help listing every ROS parameter."""
     parser = argparse.ArgumentParser(
         prog=NODE_NAME,
+        allow_abbrev=False,
         description=describe_config(
             UrBridgeConfig, "Real UR5e arm node of the PCCL contract, over the Universal Robots "
             "ROS 2 driver (lockstep; exits 2 on a bad parameter or driver)."),
+        epilog="Exit codes: 0 stopped by SIGINT/SIGTERM, 2 bad arguments, a bad parameter or "
+               "no usable driver (docs/exit-codes.md).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--namespace", default="",

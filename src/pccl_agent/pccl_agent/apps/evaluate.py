@@ -28,8 +28,8 @@ from typing import Any
 
 from pccl_agent.config import ARM_MODES
 from pccl_agent.training.checkpoint import CheckpointError
+from pccl_msgs_py.exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, sigterm_as_interrupt
 
-EXIT_OK, EXIT_USAGE = 0, 2
 DEFAULT_LADDER = (0.01, 0.02, 0.05, 0.10)
 
 
@@ -73,10 +73,12 @@ def check_epsilon(value: float) -> float:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="evaluate",
+        allow_abbrev=False,
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Example: evaluate --checkpoint runs/my-run --episodes 100 --json eval.json\n"
-               "Exit codes: 0 done, 2 bad arguments or an unusable checkpoint/config.",
+               "Exit codes: 0 done, 2 bad arguments or an unusable checkpoint/config, "
+               "130 stopped by SIGINT/SIGTERM (docs/exit-codes.md).",
     )
     p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
                    help="a run folder (its checkpoint.pt and config.yaml), a committed "
@@ -154,6 +156,21 @@ def format_table(rungs: list[RungResult], headline: float) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Evaluate, turning Ctrl-C or SIGTERM into one line and the shared interrupt code.
+
+    Returns:
+        The exit status (``pccl_msgs_py.exit_codes``).
+    """
+    try:
+        with sigterm_as_interrupt():
+            return _evaluate(argv)
+    except KeyboardInterrupt:
+        print("evaluate: interrupted; nothing written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _evaluate(argv: list[str] | None) -> int:
+    """Parse, load, run the ladder and print it; the exit status."""
     args = build_parser().parse_args(argv)
 
     def fail(message: str) -> int:

@@ -28,7 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-EXIT_OK, EXIT_USAGE, EXIT_NO_GL = 0, 2, 3
+from pccl_msgs_py.exit_codes import (
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_UNAVAILABLE,
+    EXIT_USAGE,
+    sigterm_as_interrupt,
+)
+
+EXIT_NO_GL = EXIT_UNAVAILABLE
+"""No OpenGL context could be made (the shared table's 'unavailable' code)."""
 COMMAND_KEY = "Comment"
 """The PNG text chunk that holds the command a figure was made by (``report`` reads it)."""
 
@@ -104,8 +113,11 @@ def compose(images: list[np.ndarray], titles: list[str], caption: str, out: Path
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="render", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="render", allow_abbrev=False, description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Exit codes: 0 written, 2 bad arguments or an unusable checkpoint/config, 3 no "
+               "OpenGL context, 130 stopped by SIGINT/SIGTERM (docs/exit-codes.md).")
     p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
                    help="a run folder (checkpoint.pt + config.yaml), a run record "
                         "(docs/results/runs/<grid>/<run>: policy.pt + config.yaml) or a "
@@ -127,6 +139,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Render, turning Ctrl-C or SIGTERM into one line and the shared interrupt code.
+
+    Returns:
+        The exit status (``pccl_msgs_py.exit_codes``).
+    """
+    try:
+        with sigterm_as_interrupt():
+            return _render(argv)
+    except KeyboardInterrupt:
+        print("render: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _render(argv: list[str] | None) -> int:
+    """Parse, load, reach, render and write the PNG; the exit status."""
     args = build_parser().parse_args(argv)
 
     def fail(message: str, code: int = EXIT_USAGE) -> int:

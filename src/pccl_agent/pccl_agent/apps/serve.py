@@ -48,8 +48,9 @@ Result (diagnostic_msgs/DiagnosticStatus on ``pccl/reach_result``, reliable, vol
                            order (shoulder_pan ... wrist_3); '' if none
     start_joint_positions  the joint angles the reach started from, same format
 
-Exit codes: 0 stopped by SIGINT/SIGTERM, 2 bad arguments or an unusable checkpoint,
-3 no arm node appeared within --discovery-timeout, 4 the sim_node child died.
+Exit codes (docs/exit-codes.md): 2 bad arguments or an unusable checkpoint or config,
+3 no arm node appeared within --discovery-timeout, 4 the sim_node child died, 130 stopped
+by SIGINT/SIGTERM (its normal end: serve runs until stopped).
 """
 
 from __future__ import annotations
@@ -69,6 +70,12 @@ from pccl_agent.config import ARM_MODES
 from pccl_agent.serving.goal_queue import GOAL_POLICIES, ReachReport, ServeSettings
 from pccl_agent.training.checkpoint import CheckpointError
 from pccl_msgs_py.contract import GOAL_TOPIC
+from pccl_msgs_py.exit_codes import (
+    EXIT_INTERRUPTED,
+    EXIT_NODE_DIED,
+    EXIT_UNAVAILABLE,
+    EXIT_USAGE,
+)
 
 if TYPE_CHECKING:  # rclpy, torch and pinocchio load only once the arguments are good
     from diagnostic_msgs.msg import DiagnosticStatus
@@ -83,7 +90,8 @@ if TYPE_CHECKING:  # rclpy, torch and pinocchio load only once the arguments are
 
 logger = logging.getLogger("pccl_agent.apps.serve")
 
-EXIT_OK, EXIT_USAGE, EXIT_SILENT, EXIT_NODE_DIED = 0, 2, 3, 4
+EXIT_SILENT = EXIT_UNAVAILABLE
+"""No arm node appeared (the shared table's 'unavailable' code)."""
 ARMS = ("sim", "attach")
 SIM_IDLE_PUBLISH_HZ = 10.0
 """With --arm sim, the sim publishes its state at this rate between goals (like a driver)."""
@@ -92,6 +100,7 @@ SIM_IDLE_PUBLISH_HZ = 10.0
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="serve",
+        allow_abbrev=False,
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Example: serve --checkpoint runs/my-run --arm sim --arm-mode dynamic\n"
@@ -366,14 +375,14 @@ def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSetti
                 ros.spin_until(server.has_pending, 0.2)
             if graph is not None:
                 graph.check_alive()
-        return EXIT_OK
+        return EXIT_INTERRUPTED  # the loop ends only when a signal shut the context down
     except (KeyboardInterrupt, ExternalShutdownException):
-        return EXIT_OK
+        return EXIT_INTERRUPTED
     except RuntimeError as exc:
         if "exited with code" in str(exc):
             return fail(str(exc), EXIT_NODE_DIED)
         if ros is not None and not rclpy.ok(context=ros.context):
-            return EXIT_OK  # shut down by a signal while a step was in flight
+            return EXIT_INTERRUPTED  # shut down by a signal while a step was in flight
         raise
     finally:
         signal.signal(signal.SIGTERM, previous_sigterm)

@@ -1,4 +1,7 @@
-"""``train``: PCCL-DDPG on the UR5e reach task, the paper's defaults unless told otherwise.
+"""``train``: PCCL-DDPG on the UR5e reach task, the best recipe measured unless told otherwise.
+
+Without flags it trains ``--preset precise`` (2 cm / 0.02 rad in 1500 epochs);
+``--preset paper`` is the paper's recipe (Table I, 5 cm, 3000 epochs).
 
 transport ros (default): sim_node, curriculum_node and this agent run as separate
 processes talking over DDS, exactly as the agent would drive a real arm. transport inproc:
@@ -22,6 +25,7 @@ import yaml
 
 from pccl_agent.config import (
     CURRICULUM_ALIASES,
+    DEFAULT_PRESET,
     PRESETS,
     ConfigError,
     ExperimentConfig,
@@ -34,11 +38,17 @@ from pccl_agent.training.checkpoint import CheckpointError
 from pccl_agent.training.run_lock import RunFolderBusyError, RunFolderLock
 from pccl_curriculum.schedules import KINDS
 from pccl_msgs_py.arm import ArmTimeoutError
+from pccl_msgs_py.exit_codes import (
+    EXIT_INTERRUPTED,
+    EXIT_NODE_DIED,
+    EXIT_OK,
+    EXIT_UNAVAILABLE,
+    EXIT_USAGE,
+)
 
 logger = logging.getLogger("pccl_agent.apps.train")
 
-EXIT_CONFIG, EXIT_SILENT, EXIT_NODE_DIED = 2, 3, 4
-EXIT_INTERRUPTED = 130
+EXIT_CONFIG, EXIT_SILENT = EXIT_USAGE, EXIT_UNAVAILABLE  # the names this module used
 
 FLAG_FIELDS: dict[str, tuple[str, str]] = {
     "reward": ("task", "reward"),
@@ -65,31 +75,36 @@ def build_parser() -> argparse.ArgumentParser:
         prog="train",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
+        allow_abbrev=False,  # --epoch must not quietly mean --epochs
         epilog="Precedence: defaults < paper defaults for the reward < --preset < --config < "
                "flags < --set."
-               "\nExit codes: 0 done, 2 bad configuration, 3 a node went silent (resumable), "
-               "4 a node died, 130 stopped by SIGINT/SIGTERM (resumable; the nodes it "
-               "started are stopped too).",
+               f"\nExit codes: {EXIT_OK} done (also a --resume of a finished run), "
+               f"{EXIT_USAGE} bad usage or configuration, "
+               f"{EXIT_UNAVAILABLE} a node went silent (resumable), "
+               f"{EXIT_NODE_DIED} a node died, {EXIT_INTERRUPTED} stopped by SIGINT/SIGTERM "
+               "(resumable; the nodes it started are stopped too).",
     )
-    p.add_argument("--preset", choices=sorted(PRESETS), default="paper",
-                   help="starting recipe: paper (default: the paper's Table I and task) or "
-                        "precise (the ablation table's best for 2 cm / 0.02 rad: fine-motion "
-                        "steps near the goal at gain 0.25, scale-free goal-error inputs, the "
-                        "log-distance dense penalty, the planar wrist coupling, for sparse "
-                        "the bounded TD target, e_m 0.02 in 1500 epochs with the paper's "
-                        "decay scaled to them; measured at 2 cm 0.99 dense and 0.96 sparse "
-                        "over 5 seeds, see docs/results; --print-config shows it all)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default=DEFAULT_PRESET,
+                   help="starting recipe: precise (default: the ablation table's best for "
+                        "2 cm / 0.02 rad: fine-motion steps near the goal at gain 0.25, "
+                        "scale-free goal-error inputs, the log-distance dense penalty, the "
+                        "planar wrist coupling, for sparse the bounded TD target, e_m 0.02 "
+                        "in 1500 epochs with the paper's decay scaled to them; measured at "
+                        "2 cm 0.99 dense and 0.95 sparse over 10 seeds, see docs/results) or "
+                        "paper (the paper's Table I and task, e_m 0.05 in 3000 epochs); "
+                        "--print-config shows it all")
     p.add_argument("--config", metavar="FILE.yaml",
                    help="YAML with sections train/task/ddpg/replay/curriculum/goals")
     p.add_argument("--reward", choices=("dense", "sparse"), help="reward (default dense)")
     p.add_argument("--curriculum", choices=(*CURRICULUM_ALIASES, *KINDS),
                    help="pccl = the paper's power decay (default); none = fixed e_m baseline")
     p.add_argument("--e0", type=float, help="start precision (dense 0.15, sparse 0.25)")
-    p.add_argument("--em", type=float, help="final precision e_m (default 0.05)")
+    p.add_argument("--em", type=float, help="final precision e_m (precise 0.02, paper 0.05)")
     p.add_argument("--decay-epochs", type=int, help="epochs to reach e_m, the paper's s "
-                                                    "(dense 1000, sparse 2500)")
+                                                    "(paper: dense 1000, sparse 2500; "
+                                                    "precise: 500, 1250)")
     p.add_argument("--alpha", type=float, help="power-decay exponent (default 0.8)")
-    p.add_argument("--epochs", type=int, help="training epochs (default 3000)")
+    p.add_argument("--epochs", type=int, help="training epochs (precise 1500, paper 3000)")
     p.add_argument("--seed", type=int, help="master seed (default 0)")
     p.add_argument("--transport", choices=("ros", "inproc"), help="default ros")
     p.add_argument("--arm-mode", choices=("kinematic", "dynamic"), help="default kinematic")
@@ -144,6 +159,30 @@ def resolve_config(args: argparse.Namespace) -> ExperimentConfig:
     return config.validate()
 
 
+RECIPE_FREE = {("train", "epochs"), ("curriculum", "decay_epochs")}
+"""Preset fields a run may change and still be called that preset's recipe (its length)."""
+
+
+def recipe_of(config: ExperimentConfig) -> str:
+    """The recipe a resolved config trains, so the start banner can name it even on a
+    resume (whose config.yaml does not say which preset made it): a non-paper preset
+    whose every setting holds, else 'paper' when the learning sections are the paper's
+    defaults, else 'custom'."""
+    reward = config.task.reward
+    for name in sorted(p for p in PRESETS if p != "paper"):
+        overrides = preset_overrides(name, reward)
+        if all(getattr(getattr(config, section), field) == value
+               for section, fields in overrides.items() for field, value in fields.items()
+               if (section, field) not in RECIPE_FREE):
+            return name
+    paper = ExperimentConfig()
+    apply_overrides(paper, {"curriculum": paper_defaults_for(reward)})
+    paper.task.reward = reward
+    same = all(getattr(config, s) == getattr(paper, s) for s in ("task", "ddpg", "replay",
+                                                                  "goals"))
+    return "paper" if same else "custom"
+
+
 def default_run_dir(config: ExperimentConfig) -> Path:
     kind = {"power": "pccl", "constant": "baseline"}.get(config.curriculum.kind,
                                                           config.curriculum.kind)
@@ -178,19 +217,51 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     if args.print_config:
         print(yaml.safe_dump(config.to_dict(), sort_keys=False))
-        return 0
+        return EXIT_OK
+    recipe = recipe_of(config)
+    if not args.resume and recipe != args.preset:
+        recipe = f"{args.preset}, changed by --config/flags/--set ({recipe})"
     run_dir.mkdir(parents=True, exist_ok=True)
     try:
         with RunFolderLock(run_dir):  # before anything in the folder is written
-            return _train(config, run_dir, bool(args.resume), ros_args)
+            resume = bool(args.resume)
+            if resume:
+                done = _epochs_done(run_dir)
+                if done is None:  # killed before its first checkpoint: nothing to keep
+                    print(f"train: {run_dir} has no checkpoint yet; starting it from epoch 0",
+                          file=sys.stderr)
+                    (run_dir / "metrics.csv").unlink(missing_ok=True)
+                    resume = False
+                elif done >= config.train.epochs:
+                    print(f"train: {run_dir} already finished: {done} of "
+                          f"{config.train.epochs} epochs done; nothing to do (more epochs: "
+                          f"--resume {run_dir} --epochs N)")
+                    return EXIT_OK
+            return _train(config, run_dir, resume, ros_args, recipe)
     except RunFolderBusyError as exc:
         print(f"train: {exc}", file=sys.stderr)
         return EXIT_CONFIG
+    except CheckpointError as exc:
+        print(f"train: cannot resume: {exc}", file=sys.stderr)
+        return EXIT_CONFIG
 
 
-def _train(config: ExperimentConfig, run_dir: Path, resume: bool, ros_args: list[str]) -> int:
+def _epochs_done(run_dir: Path) -> int | None:
+    """Epochs the checkpoint in ``run_dir`` has done, None if it has none; CheckpointError
+    if it cannot be read."""
+    if not (run_dir / "checkpoint.pt").exists():
+        return None
+    from pccl_agent.training.checkpoint import load_checkpoint  # torch: only for a resume
+
+    return int(load_checkpoint(run_dir / "checkpoint.pt")["epoch"])
+
+
+def _train(config: ExperimentConfig, run_dir: Path, resume: bool, ros_args: list[str],
+           recipe: str = "") -> int:
     """Run the session in ``run_dir`` (locked by the caller); returns the exit code."""
-    (run_dir / "config.yaml").write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+    config_text = yaml.safe_dump(config.to_dict(), sort_keys=False)
+    if not resume:
+        (run_dir / "config.yaml").write_text(config_text)
 
     from pccl_agent.training.session import TrainingSession  # heavy imports after argument checks
 
@@ -201,7 +272,10 @@ def _train(config: ExperimentConfig, run_dir: Path, resume: bool, ros_args: list
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous_sigterm = signal.signal(signal.SIGTERM, _interrupt) if in_main_thread else None
     try:
-        with TrainingSession(config, run_dir, resume=resume, ros_args=ros_args) as session:
+        with TrainingSession(config, run_dir, resume=resume, ros_args=ros_args,
+                             recipe=recipe) as session:
+            if resume:  # only once the checkpoint and replay were accepted
+                (run_dir / "config.yaml").write_text(config_text)
             result = session.run()
     except KeyboardInterrupt:
         return _interrupted(run_dir)
@@ -225,7 +299,7 @@ def _train(config: ExperimentConfig, run_dir: Path, resume: bool, ros_args: list
             signal.signal(signal.SIGTERM, previous_sigterm)
     (run_dir / "summary.json").write_text(json.dumps(result, indent=2))
     print(json.dumps(result, indent=2))
-    return 0
+    return EXIT_OK
 
 
 _STOP_REQUESTED = threading.Event()

@@ -10,12 +10,21 @@ writes at most 3e6: 552 MB).
 
 Nothing corrupt gets in: names, shapes and finiteness (NaN/inf) are checked before any
 write, so a rejected call leaves the buffer untouched.
+
+On disk (``ReplayFolder``) the buffer is a folder of append-only segments: each checkpoint
+writes only the transitions added since the previous one (10 epochs of the paper's protocol:
+10,000 transitions, ~2.2 MB, ~20 ms), never the whole buffer again, so persisting it with
+every checkpoint costs next to nothing, and the folder never holds more than the buffer
+does plus two segments.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import re
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -209,3 +218,179 @@ class ReplayBuffer:
             self._data[name][:size] = src
         self.size, self.ptr, self.n_added = size, ptr, int(state["n_added"])
         self.rng.bit_generator.state = state["rng"]
+
+    def transitions(self, start: int, end: int) -> dict[str, np.ndarray]:
+        """Copies of the transitions numbered ``start``..``end - 1`` in the order they were
+        added (0 = the first ever), so a segment on disk can hold exactly what is new.
+
+        Transition ``k`` always sits at ``k % capacity``; only those still held (the last
+        ``size``) can be read. ValueError otherwise.
+        """
+        oldest = self.n_added - self.size
+        if not oldest <= start <= end <= self.n_added:
+            raise ValueError(f"transitions {start}..{end} are not all held (held: "
+                             f"{oldest}..{self.n_added})")
+        idx = np.arange(start, end) % self.capacity
+        return {name: arr[idx] for name, arr in self._data.items()}
+
+    def restore_transitions(self, segments: list[tuple[int, Mapping[str, Any]]],
+                            n_added: int) -> None:
+        """Refill the buffer from ``(first number, field arrays)`` segments that together
+        hold every transition a buffer with ``n_added`` additions holds, so it is in the
+        state it was in (same slots, same ``ptr``); the sampling rng is left as it is.
+
+        Raises:
+            ValueError: a segment of another layout, or one that leaves a gap.
+        """
+        held = min(int(n_added), self.capacity)
+        oldest = int(n_added) - held
+        checked: list[tuple[int, dict[str, np.ndarray]]] = []
+        pos = oldest
+        for start, data in sorted(segments, key=lambda s: s[0]):
+            arrays = {}
+            for name, shape in self.fields.items():
+                if name not in data:
+                    raise ValueError(f"segment at {start} lacks field {name!r}")
+                src = data[name]
+                arr = src.numpy() if isinstance(src, torch.Tensor) else np.asarray(src)
+                if arr.dtype != self.dtype or arr.shape[1:] != shape:
+                    raise ValueError(f"segment at {start}: field {name!r} is {arr.dtype} "
+                                     f"{arr.shape[1:]}, the buffer {self.dtype} {shape}")
+                arrays[name] = arr
+            length = {len(a) for a in arrays.values()}
+            if len(length) != 1:
+                raise ValueError(f"segment at {start}: fields of different lengths")
+            end = start + length.pop()
+            if end <= pos:
+                continue  # wholly overwritten since (or a duplicate)
+            if start > pos:
+                raise ValueError(f"transitions {pos}..{start} are missing")
+            skip = pos - start
+            checked.append((pos, {k: v[skip:] for k, v in arrays.items()}))
+            pos = end
+        if pos < n_added:
+            raise ValueError(f"transitions {pos}..{n_added} are missing")
+        if pos > n_added:
+            raise ValueError(f"segments run to {pos}, past the {n_added} transitions added")
+        for start, arrays in checked:
+            idx = np.arange(start, start + len(next(iter(arrays.values())))) % self.capacity
+            for name, arr in arrays.items():
+                self._data[name][idx] = arr
+        self.size, self.ptr, self.n_added = held, int(n_added) % self.capacity, int(n_added)
+
+
+SEGMENT_FORMAT = "pccl-replay-segment-v1"
+_SEGMENT_NAME = re.compile(r"^(\d{12})-(\d{12})\.pt$")
+
+
+class ReplayFolder:
+    """The replay buffer on disk as append-only segment files, so that every checkpoint
+    can carry its replay at the cost of the few transitions added since the last one.
+
+    A segment ``<first>-<end>.pt`` holds the transitions numbered first..end-1 (in the
+    order they were added), written as tmp file -> fsync -> rename, and loads with
+    ``torch.load(weights_only=True)``. The folder's size is bounded: segments whose
+    transitions the ring has overwritten are deleted at each save, so it holds what the
+    buffer holds plus at most one partly overwritten segment.
+
+    Which segments belong to a checkpoint is the checkpoint's business: it records how many
+    transitions had been added (``n_added``) when it was written, and a segment that starts
+    at or after that (written just before a kill, never checkpointed) is dropped.
+    """
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+
+    def segments(self) -> list[tuple[int, int, Path]]:
+        """(first, end, path) of every complete segment file, oldest first."""
+        if not self.folder.is_dir():
+            return []
+        found = []
+        for path in self.folder.iterdir():
+            match = _SEGMENT_NAME.match(path.name)
+            if match:
+                found.append((int(match.group(1)), int(match.group(2)), path))
+        return sorted(found)
+
+    def nbytes(self) -> int:
+        """Bytes the folder's segment files take on disk."""
+        return sum(path.stat().st_size for _, _, path in self.segments())
+
+    def save(self, buffer: ReplayBuffer, since: int) -> None:
+        """Write the transitions added since number ``since`` (those still held) as one
+        segment, then delete the segments the ring has overwritten since."""
+        start = max(int(since), buffer.n_added - buffer.size)
+        if start < buffer.n_added:
+            data = {k: torch.from_numpy(v)
+                    for k, v in buffer.transitions(start, buffer.n_added).items()}
+            path = self.folder / f"{start:012d}-{buffer.n_added:012d}.pt"
+            atomic_torch_save(path, {"format": SEGMENT_FORMAT, "start": start,
+                                "end": buffer.n_added, "data": data})
+        self.prune(buffer.n_added - buffer.size, buffer.n_added)
+
+    def prune(self, oldest: int, n_added: int) -> None:
+        """Delete segments that hold nothing of transitions ``oldest``..``n_added - 1``
+        (overwritten, or written after the checkpoint that counts ``n_added``) and any
+        half-written file."""
+        for first, end, path in self.segments():
+            if end <= oldest or first >= n_added or end > n_added:
+                path.unlink(missing_ok=True)
+        if self.folder.is_dir():
+            for tmp in self.folder.glob("*.tmp"):
+                tmp.unlink(missing_ok=True)
+
+    def load(self, buffer: ReplayBuffer, n_added: int) -> int:
+        """Refill ``buffer`` (its layout) with the segments of a checkpoint that counted
+        ``n_added`` transitions; return how many it now holds. The folder is not changed.
+
+        Raises:
+            ValueError: a segment missing, unreadable or of another layout.
+        """
+        segments = []
+        for first, end, path in self.segments():
+            if end > n_added:
+                continue  # written after that checkpoint: not part of it
+            try:
+                state = torch.load(path, map_location="cpu", weights_only=True)
+            except Exception as exc:  # torch raises many types for truncated files
+                raise ValueError(f"{path} cannot be loaded ({type(exc).__name__})") from exc
+            if not isinstance(state, dict) or state.get("format") != SEGMENT_FORMAT or \
+                    state.get("start") != first or state.get("end") != end:
+                raise ValueError(f"{path} is not a {SEGMENT_FORMAT} file of its name's range")
+            segments.append((first, state["data"]))
+        buffer.restore_transitions(segments, n_added)
+        return len(buffer)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every transition the segments hold, oldest first, field by field: what a run
+        stored, for a look at it without building a buffer (empty dict if none)."""
+        parts: dict[str, list[np.ndarray]] = {}
+        pos = None
+        for first, end, path in self.segments():
+            state = torch.load(path, map_location="cpu", weights_only=True)
+            skip = 0 if pos is None else max(0, pos - first)
+            for name, tensor in state["data"].items():
+                parts.setdefault(name, []).append(tensor.numpy()[skip:])
+            pos = end
+        return {name: np.concatenate(chunks) for name, chunks in parts.items()}
+
+    def clear(self) -> None:
+        """Delete every segment (a buffer that starts again from empty)."""
+        self.prune(0, 0)
+
+
+def atomic_torch_save(path: Path, payload: dict[str, Any]) -> None:
+    """torch.save ``payload`` as tmp -> fsync -> rename, so a kill leaves no half file (the
+    replay segments and, through ``training.checkpoint``, the checkpoints)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("wb") as fh:
+        torch.save(payload, fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)

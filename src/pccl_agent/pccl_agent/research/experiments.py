@@ -43,6 +43,13 @@ from pccl_agent.research.recipes import ABLATIONS, RECIPES, RETIRED_ROWS
 from pccl_agent.research.report import write_report
 from pccl_agent.research.run_records import DEFAULT_RECORDS
 from pccl_agent.research.scheduler import run_grid
+from pccl_msgs_py.exit_codes import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    sigterm_as_interrupt,
+)
 
 __all__ = ["REAL_ROBOT_STANDIN", "RESUME_SETS", "RunSpec", "build_parser", "main"]
 """The grid names the help text and the report's prose refer to as ``experiments.NAME``,
@@ -52,12 +59,14 @@ importable from here as well as from ``grids``."""
 def build_parser() -> argparse.ArgumentParser:
     """The ``experiments`` command line, its help the module's description of the grids."""
     p = argparse.ArgumentParser(
-        prog="experiments", description=__doc__,
+        prog="experiments", description=__doc__, allow_abbrev=False,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Examples:\n  experiments --quick\n  experiments --seeds 10    # the full grid\n"
                "  experiments --recipe precise --seeds 3   # the grid on the best recipe\n"
                "  experiments --grid ablations --epochs 600 --seeds 1\n"
-               "Run it again to continue: finished runs are skipped, unfinished ones resumed.")
+               "Run it again to continue: finished runs are skipped, unfinished ones resumed."
+               "\nExit codes: 0 every run finished, 1 one failed, 2 bad arguments, 130 stopped "
+               "by SIGINT/SIGTERM (docs/exit-codes.md).")
     p.add_argument("--grid", choices=("paper", "ablations"), default="paper",
                    help="the paper's reward x method grid, or the ablation rows (options "
                         "beyond the paper, one changed config per row; see --list)")
@@ -98,15 +107,28 @@ def main(argv: list[str] | None = None) -> int:
         argv: The arguments; None for the process's own.
 
     Returns:
-        The exit status: 0 when every run finished, 1 when one failed, 2 for bad arguments.
+        The exit status: 0 when every run finished, 1 when one failed, 2 for bad arguments,
+        130 when stopped by SIGINT or SIGTERM (the running jobs are ended; run it again to
+        continue).
     """
+    try:
+        with sigterm_as_interrupt():
+            return _run(argv)
+    except KeyboardInterrupt:
+        print("experiments: interrupted; run the same command again to continue",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _run(argv: list[str] | None) -> int:
+    """Parse the arguments, run the grid and write the report; the exit status."""
     args = build_parser().parse_args(argv)
     if args.list:
         for name, (reward, curriculum, sets) in ABLATIONS.items():
             retired = " (retired: recorded only)" if name in RETIRED_ROWS else ""
             print(f"{name:44s} {reward:6s} {curriculum:8s} {' '.join(sets) or '(paper)'}"
                   f"{retired}")
-        return 0
+        return EXIT_OK
 
     def pick(value: int | None, default: int) -> int:
         """The flag's value, or the default where it was not given."""
@@ -115,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.recipe != "paper" and args.grid != "paper":
         print("experiments: --recipe is for the paper grid (ablation rows name their own "
               "config)", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     seeds = pick(args.seeds, 1 if args.quick else 10)
     full_epochs = PAPER_EPOCHS if args.recipe == "paper" else PRESET_EPOCHS
     epochs = pick(args.epochs, 150 if args.quick else full_epochs)
@@ -124,14 +146,14 @@ def main(argv: list[str] | None = None) -> int:
                         ("--jobs", args.jobs), ("--eval-episodes", args.eval_episodes)):
         if value < 1:
             print(f"experiments: {name} must be >= 1, got {value}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     try:
         grid = paper_grid(seeds, epochs, eval_every, args.recipe) if args.grid == "paper" else \
             ablation_grid(seeds, epochs, eval_every,
                           [n for n in args.only.split(",") if n] or None)
     except ValueError as exc:
         print(f"experiments: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     root = Path(args.root)
     records = Path(args.records) if args.records else None
     failures = run_grid(grid, root, args.jobs, args.eval_episodes, reuse=not args.no_reuse,
@@ -140,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"experiments: FAILED {failure}", file=sys.stderr)
     if args.report:
         write_report(root, Path(args.report), records=records)
-    return 1 if failures else 0
+    return EXIT_FAILED if failures else EXIT_OK
 
 
 if __name__ == "__main__":

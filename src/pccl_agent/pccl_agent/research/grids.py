@@ -77,7 +77,9 @@ class RunSpec:
             The argument list after ``python -m pccl_agent.apps.train``.
         """
         decay = scaled_decay_epochs(self.reward, self.epochs)
-        args = ["--transport", "inproc", "--reward", self.reward,
+        # The paper's recipe underneath (train's default preset is another): a spec's
+        # recipe is its own sets, whatever train trains without flags.
+        args = ["--preset", "paper", "--transport", "inproc", "--reward", self.reward,
                 "--curriculum", self.curriculum, "--seed", str(self.seed),
                 "--epochs", str(self.epochs), "--eval-every", str(self.eval_every),
                 "--decay-epochs", str(decay), "--run-dir", str(run_dir), "--no-progress"]

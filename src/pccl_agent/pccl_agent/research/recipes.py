@@ -172,6 +172,15 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "sparse-precise-gain-0.25+random-start-0.5": (
         "sparse", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25",
                            "train.random_start_fraction=0.5")),
+    # The dense preset on ten arms stepped together (one batched forward pass per step) and
+    # with smaller networks: the update cost is most of an epoch's time (docs/benchmarks.md,
+    # "Where an epoch's time goes"); whether 256x256 keeps the preset's 2 cm success.
+    "precise-gain-0.25+log-reward+planar-wrist+arms-10": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "train.num_arms=10")),
+    "precise-gain-0.25+log-reward+planar-wrist+arms-10+hidden-256x256": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "train.num_arms=10", "ddpg.hidden=[256, 256]")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",

@@ -42,6 +42,7 @@ from pccl_agent.research.statistics import (
     seed_tally,
 )
 from pccl_agent.training.machine import machine_facts
+from pccl_msgs_py.exit_codes import EXIT_OK, EXIT_USAGE
 
 PAPER_TABLE_II_S = {("dense", "ddpg"): 22 * 3600 + 29 * 60 + 6, ("sparse", "ddpg"): 52.5 * 3600,
                     ("dense", "pccl"): 18 * 3600 + 1 * 60 + 33,
@@ -481,7 +482,7 @@ def main(argv: list[str] | None = None) -> int:
     Returns:
         The exit status: 0 when written, 2 with neither run folders nor records.
     """
-    p = argparse.ArgumentParser(prog="report", description=__doc__,
+    p = argparse.ArgumentParser(prog="report", description=__doc__, allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--root", default="runs/experiments", help="the experiments' run folders")
     p.add_argument("--records", default=str(DEFAULT_RECORDS), metavar="DIR",
@@ -494,9 +495,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"report: no run folder '{root}' and no records"
               + (f" in '{records}'" if records is not None else "")
               + " (run the experiments first)", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     print(f"wrote {write_report(root, Path(args.out), records)}")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -49,6 +49,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from pccl_msgs_py.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+
 DEFAULT_RECORDS = Path("docs/results/runs")
 """Where records live in the repository."""
 EVAL_FILES = {"kinematic": "eval_kinematic.json", "standin": "eval_real_standin.json"}
@@ -341,7 +343,7 @@ def verify_record(record_dir: Path) -> list[Verdict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="run_records", description=__doc__,
+    p = argparse.ArgumentParser(prog="run_records", description=__doc__, allow_abbrev=False,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--root", default="runs/experiments", help="the experiments' run folders")
     p.add_argument("--records", default=str(DEFAULT_RECORDS), help="where records go")
@@ -354,7 +356,7 @@ def main(argv: list[str] | None = None) -> int:
     root = Path(args.root)
     if not root.is_dir():
         print(f"run_records: no run folder '{root}'", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     written, policies = record_all(root, Path(args.records))
     for name in written:
         print(f"recorded {name}")
@@ -362,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"added the policy to {name}")
     print(f"run_records: {len(written)} new record(s), {len(policies)} policies added, "
           f"under {args.records}")
-    return 0
+    return EXIT_OK
 
 
 def _verify_main(records: list[Path]) -> int:
@@ -380,7 +382,7 @@ def _verify_main(records: list[Path]) -> int:
             differs |= not v.matches
             print(f"{'ok  ' if v.matches else 'DIFF'} {v.record} {v.evaluation}: {v.detail}",
                   flush=True)
-    return 2 if unverifiable else 1 if differs else 0
+    return EXIT_USAGE if unverifiable else EXIT_FAILED if differs else EXIT_OK
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ import yaml
 from pccl_agent.apps.evaluate import DEFAULT_LADDER as LADDER
 from pccl_agent.research.run_records import EVAL_FILES, read_metrics_text
 from pccl_agent.research.statistics import mean_std
+from pccl_msgs_py.exit_codes import EXIT_OK
 
 
 @dataclass
@@ -231,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     p = argparse.ArgumentParser(
-        prog="python -m pccl_agent.research.run_stats",
+        prog="python -m pccl_agent.research.run_stats", allow_abbrev=False,
         description="Print the per-run table of docs/benchmarks.md (success over the "
                     "precision ladder, stand-in success, median error, env steps, time to "
                     "learn, wall time) for run folders or committed run records.",
@@ -256,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         print(run_table(runs, args.reach))
     except ValueError as exc:
         p.error(str(exc))
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -202,9 +202,12 @@ def drop_resume_replay(run_dir: Path) -> None:
     """Delete the replay buffer of a run whose training has finished: it was kept only so
     that an interrupted run could resume exactly (``RESUME_SETS``), and it is the largest
     file of the run (up to ~660 MB). A later ``--resume --epochs N`` still loads the
-    checkpoint; it continues with an empty buffer, as the trainer does without one."""
+    checkpoint; it continues with an empty buffer, as the trainer does without one. Both
+    layouts go: the ``replay/`` segments and the older one-file ``replay.pt``. Neither is
+    ever part of a record (``run_records.RECORD_FILES``)."""
     if (run_dir / "summary.json").exists():
         (run_dir / "replay.pt").unlink(missing_ok=True)
+        shutil.rmtree(run_dir / "replay", ignore_errors=True)
 
 
 def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES,

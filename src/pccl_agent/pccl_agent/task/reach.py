@@ -300,6 +300,29 @@ class ReachTask:
         return increment
 
 
+    def action_to_increments(self, actions: np.ndarray, joints: np.ndarray,
+                             achieved7: np.ndarray, desired7: np.ndarray) -> np.ndarray:
+        """``action_to_increment`` for k arms at once: actions, joints (k, 6), poses (k, 7).
+
+        The same rules as the one-arm path (a test holds the two equal), as numpy arrays, so
+        vectorized rollouts pay for the Python once per step, not once per arm."""
+        cfg = self.config
+        actions = np.minimum(np.maximum(np.asarray(actions, dtype=np.float64), -1.0), 1.0)
+        if cfg.step_scaling == "fixed":
+            scale = np.full((len(actions), 1), cfg.action_scale)
+        else:
+            d_pos, d_orient = self.distances(achieved7, desired7)
+            scale = np.clip(cfg.step_gain * (d_pos + d_orient), cfg.min_step,
+                            cfg.action_scale)[:, None]
+        increment = actions * scale
+        if cfg.wrist_coupling:
+            lift = np.clip(joints[:, 1] + increment[:, 1], _LIMITS[1][0], _LIMITS[1][1])
+            elbow = np.clip(joints[:, 2] + increment[:, 2], _LIMITS[2][0], _LIMITS[2][1])
+            wrist = np.clip(coupled_wrist_1(lift, elbow, cfg.wrist_coupling_rule),
+                            _LIMITS[3][0], _LIMITS[3][1])
+            increment[:, 3] = np.clip(wrist - joints[:, 3], -scale[:, 0], scale[:, 0])
+        return increment
+
 def _goal_error_one(tool: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """ReachTask.goal_error for one pose pair (7,), (7,): the per-step path in plain floats
     (the batch path's ufuncs on 4 numbers cost ~10x more); the same formulas."""

@@ -7,15 +7,18 @@ tensors and plain values only, and a crafted pickle cannot run code.
 
 from __future__ import annotations
 
-import os
+import pickle
 import signal
 import threading
+import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import torch
+
+from pccl_agent.replay.buffer import atomic_torch_save
 
 FORMAT = "pccl-checkpoint-v1"
 
@@ -53,32 +56,68 @@ def interrupts_deferred() -> Iterator[None]:
 
 def save_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     """Write ``payload`` to ``path`` atomically; an interrupt waits until it is written."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
     with interrupts_deferred():
-        with tmp.open("wb") as fh:
-            torch.save({"format": FORMAT, **payload}, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+        atomic_torch_save(Path(path), {"format": FORMAT, **payload})
+
+
+ZIP_MAGIC = b"PK\x03\x04"
+"""How every file ``torch.save`` writes begins (a zip archive; the legacy pickle format is
+never written here, so it is refused unread)."""
+
+
+def _what_it_is(path: Path) -> str:
+    """A few words on a file that is no torch archive, so the user sees what they passed."""
+    with path.open("rb") as fh:
+        head = fh.read(256)
+    if not head:
+        return "an empty file"
+    if head.startswith(ZIP_MAGIC):
+        return "a zip archive with no end (truncated, e.g. by a copy that did not finish)"
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError:
+        return "binary data (random bytes, or a format other than torch.save's)"
+    first = " ".join(text.splitlines()[0].split()) if text.strip() else ""
+    return f"a text file (it starts '{first[:30]}')" if first else "a text file"
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
-    """Load a checkpoint safely; raises CheckpointError with the reason."""
+    """Load a checkpoint so that a foreign or crafted file can run no code and says what it is.
+
+    Only ``torch.load(weights_only=True)`` reads it, and only once the file is a complete
+    zip archive (what ``torch.save`` writes); torch's own messages are not passed on (one
+    of them advises ``weights_only=False``, which would run a crafted pickle's code).
+
+    Args:
+        path: the checkpoint file.
+
+    Returns:
+        The checkpoint's payload, ``format`` included.
+
+    Raises:
+        CheckpointError: one line naming the file and what is wrong with it.
+    """
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"no checkpoint at {path}")
     try:
+        complete = zipfile.is_zipfile(path)
+        what = "" if complete else _what_it_is(path)
+    except OSError as exc:
+        raise CheckpointError(f"{path}: cannot read the checkpoint: "
+                              f"{exc.strerror or type(exc).__name__}") from exc
+    if not complete:
+        raise CheckpointError(f"{path} is not a checkpoint: expected a torch archive, found "
+                              f"{what}")
+    try:
         state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for truncated or foreign files
-        raise CheckpointError(f"{path} is not a loadable checkpoint ({type(exc).__name__}: "
-                              f"{exc}); it may be truncated, corrupted or unsafe") from exc
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError(f"{path} is refused: it holds Python objects besides tensors "
+                              "and plain values, and loading those could run code (not a "
+                              f"{FORMAT} file)") from exc
+    except Exception as exc:  # torch raises many types for damaged archives
+        raise CheckpointError(f"{path} is not a loadable checkpoint: the archive is damaged "
+                              f"or not torch's ({type(exc).__name__})") from exc
     if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} file")
+        raise CheckpointError(f"{path} is a torch file but not a {FORMAT} checkpoint")
     return state

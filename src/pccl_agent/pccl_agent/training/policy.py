@@ -100,7 +100,10 @@ def load_run_config(config_path: Path) -> ExperimentConfig:
     try:
         return apply_overrides(ExperimentConfig(), load_yaml(config_path)).validate()
     except ConfigError as exc:
-        raise PolicyError(f"{config_path} is not a usable run config: {exc}") from exc
+        message = str(exc)  # it names the file where the key came from it
+        if not message.startswith(str(config_path)):
+            message = f"{config_path}: {message}"
+        raise PolicyError(f"unusable run config: {message}") from exc
 
 
 def _check_agent_state(agent_state: Any, task: ReachTask, where: Path) -> None:
@@ -138,9 +141,12 @@ def _policy_from_state(state: dict[str, Any], ckpt: Path,
     try:
         agent = make_agent(task.obs_dim, task.act_dim, config.ddpg)
         agent.load_policy_state(agent_state)
-    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-        raise PolicyError(f"{ckpt}: the agent state does not fit the run's config "
-                          f"({type(exc).__name__}: {exc})") from exc
+    except (KeyError, TypeError, ValueError) as exc:  # the agent's own checks: one line
+        raise PolicyError(f"{ckpt}: the network does not fit the run's config (another "
+                          f"architecture?): {' '.join(str(exc).split())}") from exc
+    except RuntimeError as exc:  # torch's shape mismatch: pages of text, not passed on
+        raise PolicyError(f"{ckpt}: the network's tensor shapes differ from those the run's "
+                          "config builds (another architecture's checkpoint)") from exc
     epoch = state.get("epoch", 0)
     return TrainedPolicy(config, task, agent, ckpt,
                          int(epoch) if isinstance(epoch, int) else 0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import csv
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -19,10 +19,11 @@ import numpy as np
 
 from pccl_agent.algos.factory import make_agent
 from pccl_agent.config import ExperimentConfig
-from pccl_agent.replay.buffer import ReplayBuffer
+from pccl_agent.replay.buffer import ReplayBuffer, ReplayFolder
 from pccl_agent.replay.her import relabel, relabel_epsilon
 from pccl_agent.task.goals import Goal, GoalSampler
 from pccl_agent.task.reach import ReachTask
+from pccl_agent.training.batch_rollout import ArmBatch, run_episodes
 from pccl_agent.training.checkpoint import (
     CheckpointError,
     interrupts_deferred,
@@ -42,6 +43,10 @@ METRIC_COLUMNS = ("epoch", "epsilon", "train_success", "eval_success", "env_step
                   "eval_orient_err")
 MAX_EPISODE_RETRIES = 3
 """Consecutive silent-arm failures of one episode before the run stops (exit code 3)."""
+REPLAY_DIR = "replay"
+"""The run folder's replay segments (``ReplayFolder``), written with each checkpoint when
+``train.persist_replay`` is on; ``replay.pt``, one file of the whole buffer, is the older
+layout, still restored."""
 EVAL_SEED_OFFSET = 1_000_003
 """Evaluation goals come from seed + this, so they never overlap the training goals' stream."""
 
@@ -80,8 +85,10 @@ class Trainer:
 
     def __init__(self, config: ExperimentConfig, arm: Arm, epsilon_source: EpsilonSource,
                  run_dir: Path, on_epoch: Callable[[dict], None] | None = None,
-                 rollout_cpus: set[int] | None = None) -> None:
+                 rollout_cpus: set[int] | None = None,
+                 arm_batch: ArmBatch | None = None) -> None:
         self.config = config.validate()
+        self.arm_batch = arm_batch  # train.num_arms arms in process, stepped together
         self.rollout_cpus = rollout_cpus  # where episodes run (train.pin_cpus); None = anywhere
         self.arm = arm
         self.epsilon_source = epsilon_source
@@ -116,6 +123,8 @@ class Trainer:
         # its replay came back (else it went on from an empty buffer, not as an unbroken
         # run would have), and the code that continued it (``restore``'s ``origin``).
         self.resumes: list[dict[str, Any]] = []
+        self.replay_files = ReplayFolder(self.run_dir / REPLAY_DIR)
+        self._replay_saved_until = 0  # transitions already in replay_files' segments
 
     # -- rollouts ----------------------------------------------------------------------
     def run_episode(self, goal: Goal, epsilon: float, explore: bool,
@@ -141,6 +150,28 @@ class Trainer:
                 self.arm.wait_until_ready(budget)
         raise AssertionError("unreachable")
 
+    def _training_episodes(self, epsilon: float) -> Iterator[EpisodeResult]:
+        """This epoch's exploring episodes: one arm at a time, or the goals drawn in the
+        same order and run ``num_arms`` at a time."""
+        count = self.config.train.episodes_per_epoch
+        if self.arm_batch is None:
+            for _ in range(count):
+                goal = self.goal_sampler.sample()
+                yield self.run_episode(goal, epsilon, explore=True, collect=True,
+                                       start_joints=self._start_joints())
+            return
+        goals = [self.goal_sampler.sample() for _ in range(count)]
+        yield from self._batched_episodes(goals, epsilon, explore=True, collect=True)
+
+    def _batched_episodes(self, goals: list[Goal], epsilon: float, explore: bool,
+                          collect: bool) -> list[EpisodeResult]:
+        """``goals`` in chunks of ``num_arms`` on the arm batch (in-process: never silent)."""
+        n = self.arm_batch.n
+        return [result for i in range(0, len(goals), n)
+                for result in run_episodes(self.task, self.agent, self.arm_batch,
+                                           goals[i:i + n], epsilon, explore,
+                                           self.explore_rng, collect)]
+
     def _start_joints(self) -> np.ndarray | None:
         """A random start pose for the next training episode, or None (the initial pose).
         Draws nothing at fraction 0, so the paper's runs keep their random streams."""
@@ -153,8 +184,12 @@ class Trainer:
         """Greedy policy on the fixed evaluation goals at ``epsilon`` (default e_m)."""
         eps = self.config.final_precision if epsilon is None else epsilon
         with thread_affinity(self.rollout_cpus):
-            results = [self.run_episode(g, eps, explore=False, collect=False)
-                       for g in self.eval_goals]
+            if self.arm_batch is None:
+                results = [self.run_episode(g, eps, explore=False, collect=False)
+                           for g in self.eval_goals]
+            else:
+                results = self._batched_episodes(self.eval_goals, eps, explore=False,
+                                                 collect=False)
         return {"success": float(np.mean([r.success for r in results])),
                 "pos_err": float(np.median([r.final_pos_err for r in results])),
                 "orient_err": float(np.median([r.final_orient_err for r in results]))}
@@ -178,10 +213,7 @@ class Trainer:
         cfg = self.config.train
         successes = 0
         with thread_affinity(self.rollout_cpus):  # the updates below use every CPU
-            for _ in range(cfg.episodes_per_epoch):
-                goal = self.goal_sampler.sample()
-                result = self.run_episode(goal, epsilon, explore=True, collect=True,
-                                          start_joints=self._start_joints())
+            for result in self._training_episodes(epsilon):
                 # The whole episode enters replay only once it is complete: an arm failure
                 # mid-episode (an exception above) leaves no partial episode behind.
                 steps = len(result.transitions["reward"])
@@ -242,6 +274,13 @@ class Trainer:
             self._save()
 
     def _save(self) -> None:
+        # Order matters for a kill at any moment: the new replay segment first, then the
+        # checkpoint that counts it (``replay.n_added``), then the clean-up. A segment
+        # written after the last checkpoint is dropped by the next restore.
+        persist = self.config.train.persist_replay
+        if persist:
+            self.replay_files.save(self.buffer, self._replay_saved_until)
+            self._replay_saved_until = self.buffer.n_added
         save_checkpoint(self.run_dir / "checkpoint.pt", {
             "epoch": self.epoch,
             "env_steps": self.env_steps,
@@ -256,9 +295,11 @@ class Trainer:
                     "her": self.her_rng.bit_generator.state,
                     "epsilon_relabel": self.epsilon_rng.bit_generator.state,
                     "start": self.start_sampler.rng.bit_generator.state},
+            **({"replay": {"n_added": self.buffer.n_added, "size": len(self.buffer)}}
+               if persist else {}),
         })
-        if self.config.train.persist_replay:
-            save_checkpoint(self.run_dir / "replay.pt", self.buffer.state_dict())
+        if persist:  # the older one-file layout, superseded by this checkpoint's segments
+            (self.run_dir / "replay.pt").unlink(missing_ok=True)
 
     def restore(self, origin: dict[str, Any] | None = None) -> None:
         """Continue from the run folder's checkpoint (and replay, if it was persisted), and
@@ -284,24 +325,54 @@ class Trainer:
         if len(self.train_successes) != self.epoch:
             self.train_successes = successes_from_metrics(self.run_dir / "metrics.csv",
                                                           self.epoch)
-        replay = self.run_dir / "replay.pt"
-        replay_restored = False
-        if self.config.train.persist_replay and replay.exists():
-            replay_state = load_checkpoint(replay)
-            # The two files are written one after the other; a kill between the writes
-            # leaves an older replay. The buffer's sampling RNG advances with every batch
-            # it draws (each epoch's updates), so it tells whether this replay was saved
-            # with this checkpoint.
-            if replay_state.get("rng") != state["rng"]["replay"]:
-                raise CheckpointError(
-                    f"{replay} was not saved with {self.run_dir / 'checkpoint.pt'} (was the "
-                    "run killed between the two writes?): delete it to resume with an empty "
-                    "replay buffer")
-            self.buffer.load_state_dict(replay_state)
-            replay_restored = True
+        restored = self._restore_replay(state) if self.config.train.persist_replay else None
         self.resumes = [*resumes, {"epoch": self.epoch, "env_steps": self.env_steps,
-                                   "replay_restored": replay_restored, **(origin or {})}]
+                                   "replay_restored": restored is not None,
+                                   "transitions_restored": restored or 0, **(origin or {})}]
+        if self.config.train.persist_replay:  # only now that nothing was refused
+            if restored is not None and "replay" in state:  # its segments go on
+                self.replay_files.prune(self.buffer.n_added - len(self.buffer),
+                                        self.buffer.n_added)
+                self._replay_saved_until = self.buffer.n_added
+            else:  # empty, or from replay.pt: the next save writes all it holds anew
+                self.replay_files.clear()
+                self._replay_saved_until = self.buffer.n_added - len(self.buffer)
         truncate_metrics(self.run_dir / "metrics.csv", self.epoch)
+
+    def _restore_replay(self, state: dict[str, Any]) -> int | None:
+        """Refill the buffer with the replay saved with checkpoint ``state``; return how
+        many transitions it holds, None if there is none (never saved, or deleted since,
+        e.g. by the experiment runner once the run had finished). CheckpointError if it is
+        there but is not this checkpoint's: incomplete, unreadable, or older."""
+        checkpoint = self.run_dir / "checkpoint.pt"
+        if "replay" in state:
+            if int(state["replay"]["n_added"]) == 0:
+                return 0  # saved before the first episode: nothing to lose
+            if not self.replay_files.segments():
+                logger.warning("%s holds no replay segments: resuming with an empty replay "
+                               "buffer", self.replay_files.folder)
+                return None
+            try:
+                return self.replay_files.load(self.buffer, int(state["replay"]["n_added"]))
+            except ValueError as exc:
+                raise CheckpointError(
+                    f"the replay in {self.replay_files.folder} does not go with {checkpoint} "
+                    f"({exc}): delete that folder to resume with an empty replay buffer"
+                ) from exc
+        replay = self.run_dir / "replay.pt"
+        if not replay.exists():
+            return None
+        replay_state = load_checkpoint(replay)
+        # The one-file layout wrote its two files one after the other; a kill between the
+        # writes leaves an older replay. The buffer's sampling RNG advances with every batch
+        # it draws (each epoch's updates), so it tells whether this replay was saved with
+        # this checkpoint.
+        if replay_state.get("rng") != state["rng"]["replay"]:
+            raise CheckpointError(
+                f"{replay} was not saved with {checkpoint} (was the run killed between the "
+                "two writes?): delete it to resume with an empty replay buffer")
+        self.buffer.load_state_dict(replay_state)
+        return len(self.buffer)
 
 
 def successes_from_metrics(path: Path, epochs_done: int) -> list[float]:

@@ -15,6 +15,7 @@ from pccl_sim_bridge.kinematics import UR5eKinematics
 from pccl_sim_bridge.sim_config import SimConfig
 
 if TYPE_CHECKING:
+    from pccl_sim_bridge.arm_batch import InProcessArmBatch
     from pccl_sim_bridge.inproc_arm import InProcessArm
 
 
@@ -34,6 +35,14 @@ def make_inprocess_arm(config: SimConfig,
     from pccl_sim_bridge.inproc_arm import InProcessArm
 
     return InProcessArm(config, kinematics)
+
+
+def make_inprocess_arm_batch(config: SimConfig, n: int,
+                             kinematics: UR5eKinematics | None = None) -> InProcessArmBatch:
+    """``n`` arms of ``config`` stepped together (kinematic: numpy only; dynamic: MuJoCo)."""
+    from pccl_sim_bridge.arm_batch import InProcessArmBatch
+
+    return InProcessArmBatch(config, n, kinematics)
 
 
 def render_arm(joint_sets: np.ndarray, goal7: np.ndarray, width: int, height: int

@@ -1,0 +1,82 @@
+"""run_episodes on k arms: the same episodes as k one-arm rollouts, and the trainer's batched
+evaluation gives the one-arm evaluation's figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pccl_agent.config import ExperimentConfig, apply_overrides, preset_overrides
+from pccl_agent.task.reach import ReachTask
+from pccl_agent.training.batch_rollout import run_episodes
+from pccl_agent.training.rollout import run_episode
+from pccl_agent.training.trainer import ScheduleEpsilon, Trainer
+from pccl_sim_bridge.arm_batch import InProcessArmBatch
+from pccl_sim_bridge.inproc_arm import InProcessArm
+from pccl_sim_bridge.sim_config import SimConfig
+
+
+def _config(preset: str, num_arms: int = 1) -> ExperimentConfig:
+    config = ExperimentConfig()
+    if preset != "paper":
+        apply_overrides(config, preset_overrides(preset))
+    apply_overrides(config, {"train": {"transport": "inproc", "eval_goals": 6,
+                                       "num_arms": num_arms, "buffer_size": 10_000}})
+    return config.validate()
+
+
+def _trainer(tmp_path: Path, config: ExperimentConfig, batch: bool) -> Trainer:
+    sim = SimConfig(mode="kinematic", seed=config.train.seed)
+    return Trainer(config, InProcessArm(sim), ScheduleEpsilon(config.curriculum), tmp_path,
+                   arm_batch=InProcessArmBatch(sim, config.train.num_arms) if batch else None)
+
+
+def test_action_to_increments_is_the_one_arm_rule_row_by_row() -> None:
+    for preset in ("paper", "precise"):
+        task = ReachTask(_config(preset).task)
+        rng = np.random.default_rng(0)
+        arm = InProcessArm(SimConfig(mode="kinematic"))
+        state = arm.reset()
+        joints = np.tile(state.joint_positions, (5, 1)) + rng.normal(0, 0.3, (5, 6))
+        tools = np.stack([np.concatenate([state.ee_position, state.ee_quat_xyzw])] * 5)
+        goals = tools + np.concatenate([rng.normal(0, 0.1, (5, 3)), np.zeros((5, 4))], 1)
+        actions = rng.uniform(-1.5, 1.5, (5, 6))
+        batched = task.action_to_increments(actions, joints, tools, goals)
+        for i in range(5):
+            np.testing.assert_allclose(
+                batched[i], task.action_to_increment(actions[i], joints[i], tools[i],
+                                                     goals[i]), atol=1e-14)
+
+
+@pytest.mark.parametrize("preset", ["paper", "precise"])
+def test_greedy_episodes_on_k_arms_equal_k_one_arm_episodes(tmp_path: Path,
+                                                            preset: str) -> None:
+    config = _config(preset, num_arms=4)
+    trainer = _trainer(tmp_path, config, batch=True)
+    goals = trainer.eval_goals[:4]
+    epsilon = 0.3  # loose enough that some untrained episodes succeed early and drop out
+    batched = run_episodes(trainer.task, trainer.agent, trainer.arm_batch, goals, epsilon,
+                           explore=False, rng=None, collect=True)
+    for goal, got in zip(goals, batched, strict=True):
+        want = run_episode(trainer.task, trainer.agent, trainer.arm, goal, epsilon,
+                           explore=False, rng=None, collect=True)
+        assert (got.success, got.steps) == (want.success, want.steps)
+        # float32 actor: a batched forward pass rounds differently from k single ones
+        assert got.final_pos_err == pytest.approx(want.final_pos_err, abs=1e-6)
+        for name, rows in want.transitions.items():
+            np.testing.assert_allclose(got.transitions[name], rows, atol=1e-5, err_msg=name)
+
+
+def test_batched_evaluation_gives_the_one_arm_figures(tmp_path: Path) -> None:
+    one = _trainer(tmp_path / "one", _config("precise"), batch=False).evaluate(0.2)
+    many = _trainer(tmp_path / "many", _config("precise", num_arms=4), batch=True)
+    assert many.evaluate(0.2) == pytest.approx(one, abs=1e-6)
+
+
+def test_more_goals_than_arms_is_refused(tmp_path: Path) -> None:
+    trainer = _trainer(tmp_path, _config("paper", num_arms=2), batch=True)
+    with pytest.raises(ValueError, match=r"1\.\.2 goals"):
+        run_episodes(trainer.task, trainer.agent, trainer.arm_batch, trainer.eval_goals[:3],
+                     0.1, explore=False, rng=None, collect=False)
