@@ -7,7 +7,7 @@ STAMP := $(VENV)/.pccl-installed
 PACKAGES := src/pccl_msgs_py src/pccl_sim_bridge src/pccl_curriculum src/pccl_agent
 ARGS ?=
 
-.PHONY: venv train train-precise test lint bench experiments report fig1 clean-venv
+.PHONY: venv train train-paper test lint bench experiments report fig1 clean-venv
 
 venv: $(STAMP)
 
@@ -18,13 +18,14 @@ $(STAMP): requirements.txt requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/set
 	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e $(p))
 	touch $@
 
-## Train on the embedded simulator with the paper's defaults (pass flags with ARGS="...").
+## Train the best measured recipe (train --preset precise) on the embedded simulator over
+## DDS (pass flags with ARGS="...").
 train: $(STAMP)
 	$(PY) -m pccl_agent.apps.train $(ARGS)
 
-## Train the ablation table's best recipe for 2 cm / 0.02 rad (train --preset precise).
-train-precise: $(STAMP)
-	$(PY) -m pccl_agent.apps.train --preset precise $(ARGS)
+## Train the paper's own recipe (Table I, e_m 0.05, 3000 epochs: train --preset paper).
+train-paper: $(STAMP)
+	$(PY) -m pccl_agent.apps.train --preset paper $(ARGS)
 
 ## Run the whole test suite (unit, ROS graph over real DDS, end-to-end smoke).
 test: $(STAMP)
@@ -38,6 +39,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_sim.py
 	$(PY) benchmarks/bench_ros_lockstep.py
+	$(PY) benchmarks/bench_train.py
 
 ## The paper's grid (reward x method x 10 seeds, 3000 epochs; resumable) and the report in
 ## docs/results/. `make experiments ARGS=--quick` is a ~10 minute first look.

@@ -181,6 +181,13 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "precise-gain-0.25+log-reward+planar-wrist+arms-10+hidden-256x256": (
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           *_PLANAR_WRIST, "train.num_arms=10", "ddpg.hidden=[256, 256]")),
+    "precise-gain-0.25+log-reward+planar-wrist+arms-10+hidden-128x128": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "train.num_arms=10", "ddpg.hidden=[128, 128]")),
+    "precise-gain-0.25+log-reward+planar-wrist+arms-10+hidden-256x256+batch-256x32": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "train.num_arms=10", "ddpg.hidden=[256, 256]",
+                          "ddpg.batch_size=256", "ddpg.updates_per_epoch=32")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",
