@@ -14,7 +14,7 @@ setup(
     # setuptools installs with a BuildBackendWarning.
     package_dir={"": "."},
     packages=find_packages(exclude=["test", "tests"]),
-    package_data={PACKAGE: [], f"{PACKAGE}.research": ["templates/*.md"]},
+    package_data={PACKAGE: ["policies/*/*"], f"{PACKAGE}.research": ["templates/*.md"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

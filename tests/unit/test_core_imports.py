@@ -75,6 +75,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.training",
     "pccl_agent.serving",
     "pccl_agent.serving.goal_queue",
+    "pccl_agent.serving.shipped",
     "pccl_agent.envs",
     "pccl_agent.apps",
     "pccl_agent.research",

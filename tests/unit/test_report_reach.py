@@ -43,7 +43,7 @@ def test_the_table_counts_only_seeds_that_got_there() -> None:
     assert cell["reach"]["0.9"]["seeds"] == [0]
     lines = reach_table({"dense/pccl": cell})
     at_quarter = next(line for line in lines if ">= 0.25" in line)
-    assert "2 of 3" in at_quarter and "15 ± 5" in at_quarter and "15,000 ± 5,000" in at_quarter
+    assert "2 of 3" in at_quarter and "15 ± 7" in at_quarter and "15,000 ± 7,071" in at_quarter
     at_ninety = next(line for line in lines if ">= 0.9" in line)
     assert "1 of 3" in at_ninety and "| 20 |" in at_ninety and "20,000" in at_ninety
     none = reach_table({"dense/pccl": cell_summary([run(0, [0.0])])})
@@ -63,7 +63,7 @@ def test_the_headline_compares_pccl_with_the_baseline_per_reward() -> None:
              "sparse/pccl": cell([0.9], [100.0])}  # no sparse baseline: no sparse line
     (line,) = headline("g", cells)
     assert "`g`, dense: PCCL 0.98 ± 0.00 (n=2)" in line
-    assert "DDPG at fixed e_m 0.95 ± 0.05 (n=2)" in line and "e_m = 0.02" in line
+    assert "DDPG at fixed e_m 0.95 ± 0.07 (n=2)" in line and "e_m = 0.02" in line  # sample SD
     assert "25% fewer env steps (600 against 800)" in line
     cells["dense/pccl"] = cell([0.98], [1000.0])
     assert "25% more env steps" in headline("g", cells)[0]

@@ -177,6 +177,30 @@ def test_compare_results_wants_equal_successes_and_close_errors() -> None:
     assert compare([rung], [dict(rung, epsilon=0.02)])[0] == ["the precisions differ"]
 
 
+def test_another_machine_may_flip_a_stated_share_of_outcomes_and_no_more() -> None:
+    rung = {"epsilon": 0.02, "episodes": 100, "successes": 85, "mean_pos_err": 0.018,
+            "median_pos_err": 0.017, "mean_orient_err": 0.016, "median_orient_err": 0.012}
+    compare = run_records.compare_results
+    six_apart = dict(rung, successes=79, mean_pos_err=0.05)  # a mean moved by one episode
+    assert compare([rung], [six_apart], same_machine=False)[0] == []
+    assert compare([rung], [six_apart])[0]  # never on the machine that made the record
+    seven = compare([rung], [dict(rung, successes=78)], same_machine=False)[0]
+    assert seven == ["epsilon 0.02: 78 successes, recorded 85 (more than 6 apart)"]
+    moved = compare([rung], [dict(rung, median_pos_err=0.017 + 6e-3)], same_machine=False)[0]
+    assert len(moved) == 1 and "median_pos_err" in moved[0]
+
+
+def test_only_a_machine_with_every_rounding_fact_equal_counts_as_this_one() -> None:
+    from pccl_agent.training.machine import machine_facts, rounds_like_this_machine
+
+    here = machine_facts()
+    assert rounds_like_this_machine(here)
+    assert rounds_like_this_machine({**here, "cores": "64"})  # cores do not round
+    assert not rounds_like_this_machine({**here, "isa": "SOMETHING_ELSE"})
+    assert not rounds_like_this_machine({k: v for k, v in here.items() if k != "isa"})
+    assert not rounds_like_this_machine(None)
+
+
 def test_verify_refuses_a_record_without_a_policy(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture) -> None:
     record = tmp_path / "records" / "g" / "run"

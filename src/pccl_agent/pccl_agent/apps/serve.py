@@ -68,6 +68,7 @@ from typing import TYPE_CHECKING
 
 from pccl_agent.config import ARM_MODES
 from pccl_agent.serving.goal_queue import GOAL_POLICIES, ReachReport, ServeSettings
+from pccl_agent.serving.shipped import SHIPPED_POLICY, shipped_policy_dir
 from pccl_agent.training.checkpoint import CheckpointError
 from pccl_msgs_py.contract import GOAL_TOPIC
 from pccl_msgs_py.exit_codes import (
@@ -106,10 +107,12 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Example: serve --checkpoint runs/my-run --arm sim --arm-mode dynamic\n"
                "Arguments after --ros-args go to rclpy (remaps, e.g. -r __ns:=/arm2).",
     )
-    p.add_argument("--checkpoint", required=True, metavar="RUN_DIR|FILE.pt",
+    p.add_argument("--checkpoint", default=None, metavar="RUN_DIR|FILE.pt",
                    help="a run folder (its checkpoint.pt and config.yaml), a committed "
                         "run record (docs/results/runs/<grid>/<run>: its policy.pt and "
-                        "config.yaml) or a checkpoint file with config.yaml beside it")
+                        "config.yaml) or a checkpoint file with config.yaml beside it "
+                        "(default: the shipped policy, pccl_agent/policies/"
+                        f"{SHIPPED_POLICY}: the precise recipe's best seed)")
     p.add_argument("--epsilon", type=float, default=None,
                    help="success precision (m and rad), also the policy's UVFA input "
                         "(default: the run's final precision e_m)")
@@ -321,9 +324,10 @@ def main(argv: list[str] | None = None) -> int:
     from pccl_agent.task.validation import GoalValidator
     from pccl_agent.training.policy import load_policy
 
+    shipped = args.checkpoint is None
     try:
-        policy = load_policy(args.checkpoint)
-    except CheckpointError as exc:
+        policy = load_policy(shipped_policy_dir() if shipped else args.checkpoint)
+    except (CheckpointError, FileNotFoundError) as exc:
         return fail(f"cannot load the policy: {exc}")
     try:
         validator = GoalValidator(resolve_workspace(args, policy.config))
@@ -363,7 +367,10 @@ def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSetti
             server.abandon_pending(f"no arm node: {exc}")
             return fail(f"{exc}", EXIT_SILENT)
         env = validator.envelope
-        log.info(f"serving {policy.checkpoint_path} (epoch {policy.epoch}) on "
+        which = (f"the shipped default policy '{SHIPPED_POLICY}' ({policy.checkpoint_path}; "
+                 "--checkpoint serves another)" if args.checkpoint is None
+                 else str(policy.checkpoint_path))
+        log.info(f"serving {which} (epoch {policy.epoch}) on "
                  f"{ros.node.resolve_topic_name(GOAL_TOPIC)}: epsilon {settings.epsilon:g}, "
                  f"max {settings.max_steps} steps, goal policy {settings.goal_policy}, arm "
                  f"{args.arm}; reach {env.min_reach:.3f}..{validator.max_reach:.3f} m from "

@@ -39,10 +39,14 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
                     keep = [i for i, e in enumerate(epochs) if e % 10 == 0] or list(
                         range(len(epochs)))
                     epochs, v = [epochs[i] for i in keep], v[keep]
-                mean, std = v.mean(axis=1), v.std(axis=1)
+                mean = v.mean(axis=1)
+                std = v.std(axis=1, ddof=1) if v.shape[1] > 1 else np.zeros_like(mean)
                 ax.plot(epochs, mean, color=colors[method],
                         label=f"{METHOD_LABEL[method]} (n={v.shape[1]})")
-                ax.fill_between(epochs, mean - std, mean + std, color=colors[method],
+                low, high = mean - std, mean + std
+                if column == "eval_success":  # a rate: the band must not leave [0, 1]
+                    low, high = np.clip(low, 0.0, 1.0), np.clip(high, 0.0, 1.0)
+                ax.fill_between(epochs, low, high, color=colors[method],
                                 alpha=0.2, linewidth=0)
                 if method == "pccl":
                     decay = int(runs[0].config["curriculum"]["decay_epochs"])
@@ -57,7 +61,8 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
             else:
                 ax.text(0.5, 0.5, "no runs in this grid", ha="center", va="center",
                         transform=ax.transAxes, color="grey")
-    fig.suptitle(title + "  (band: ± 1 std over seeds; dashed: curriculum reaches e_m)")
+    fig.suptitle(title + "  (band: ± 1 sample SD over the n seeds, success clipped to [0, 1];"
+                 " dashed: curriculum reaches e_m)")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -55,7 +55,8 @@ PAPER_TABLE_III = {("dense", "ddpg"): (0.950, 0.950), ("sparse", "ddpg"): (0.000
 
 # -- formatting ----------------------------------------------------------------------------
 def fmt_ms(stats: dict[str, Any], digits: int = 3) -> str:
-    """A mean ± std over seeds (the mean alone for one seed, '-' for none) for a table cell."""
+    """A mean ± sample SD over seeds (the mean alone for one seed, '-' for none) for a
+    table cell."""
     if stats["mean"] is None:
         return "-"
     if len(stats["per_seed"]) == 1:
@@ -117,7 +118,7 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
     cells = {f"{reward}/{method}": cell_summary(rs) for (reward, method), rs in
              sorted(by_cell.items())}
     shortened = epochs < 3000
-    lines = [f"## Grid `{name}`", ""]
+    lines = [f"## Grid `{name}`", "", prose.paragraph("spread"), ""]
     recipe = {r.reward: r.provenance["spec"]["sets"] for r in runs}
     if any(recipe.values()):
         lines += [prose.paragraph("not_paper_recipe", recipes="; ".join(

@@ -29,10 +29,17 @@ first to re-record.
     python -m pccl_agent.research.run_records --verify docs/results/runs/paper/dense-pccl-s0 ...
 
 runs both final evaluations of each record again on its committed policy, with the settings
-its evaluation files name, and says whether they come out the same: the same epoch, the
-same success count at every precision, and final errors within 0.1 mm / 0.1 mrad
-(``ERROR_TOLERANCE``: room for another CPU's rounding, none for another policy). Exit 1 if
-one differs, 2 if a record cannot be verified.
+its evaluation files name, and says whether they come out the same. On a machine that
+rounds like the one that made the record (``machine.rounds_like_this_machine``: the same
+CPU model, vector ISA and library versions, all recorded) that means the same epoch, the
+same success count at every precision and final errors within 0.1 mm / 0.1 mrad
+(``ERROR_TOLERANCE``). Elsewhere float32 rounding differs, and a closed-loop episode near
+the success boundary or on the noisy stand-in arm can end on the other side of it: success
+counts may then differ by ``CROSS_MACHINE_SUCCESSES`` of the goals and median errors by
+``CROSS_MACHINE_ERROR`` (measured: the precise-v2 sparse records differed by up to 6 of
+100 stand-in goals between two AMD EPYC machines of different ISAs; their median errors by
+under 1 mm), and the verdict says which comparison was made. Exit 1 if one differs, 2 if
+a record cannot be verified.
 """
 
 from __future__ import annotations
@@ -49,6 +56,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+from pccl_agent.training.machine import rounds_like_this_machine
 from pccl_msgs_py.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_USAGE
 
 DEFAULT_RECORDS = Path("docs/results/runs")
@@ -282,17 +290,38 @@ far above the rounding another CPU's float kernels can add over a closed-loop ep
 below what any other policy changes."""
 
 
-def compare_results(recorded: list[dict], again: list[dict],
-                    tol: float = ERROR_TOLERANCE) -> tuple[list[str], float]:
-    """The differences between two evaluations' rung lists (success counts must be equal,
-    errors within ``tol``), and the largest error drift seen."""
+CROSS_MACHINE_SUCCESSES = 0.06
+"""Share of an evaluation's goals whose outcome may differ on a machine that rounds
+differently (6 of 100: the most measured, on the stand-in arm's sparse-reward records)."""
+CROSS_MACHINE_ERROR = 5e-3
+"""How far (m or rad) median final errors may drift on such a machine; mean errors are not
+compared there (one episode that ends elsewhere moves a mean by up to 1/n of the
+workspace)."""
+MEDIAN_KEYS = ("median_pos_err", "median_orient_err")
+
+
+def compare_results(recorded: list[dict], again: list[dict], tol: float = ERROR_TOLERANCE,
+                    same_machine: bool = True) -> tuple[list[str], float]:
+    """The differences between two evaluations' rung lists, and the largest error drift
+    seen: on the same machine success counts must be equal and errors within ``tol``; on
+    another, counts within ``CROSS_MACHINE_SUCCESSES`` of the goals and medians within
+    ``CROSS_MACHINE_ERROR``."""
     if [r["epsilon"] for r in recorded] != [r["epsilon"] for r in again]:
         return ["the precisions differ"], math.inf
     problems, drift = [], 0.0
     for old, new in zip(recorded, again, strict=True):
-        if old["successes"] != new["successes"]:
+        allowed = 0 if same_machine else math.ceil(CROSS_MACHINE_SUCCESSES * old["episodes"])
+        if abs(old["successes"] - new["successes"]) > allowed:
             problems.append(f"epsilon {old['epsilon']:g}: {new['successes']} successes, "
-                            f"recorded {old['successes']}")
+                            f"recorded {old['successes']}"
+                            + ("" if same_machine else f" (more than {allowed} apart)"))
+        if not same_machine:
+            for key in MEDIAN_KEYS:
+                drift = max(drift, abs(old[key] - new[key]))
+                if abs(old[key] - new[key]) > CROSS_MACHINE_ERROR:
+                    problems.append(f"epsilon {old['epsilon']:g}: {key} {new[key]:.6g}, "
+                                    f"recorded {old[key]:.6g}")
+            continue
         for key in ERROR_KEYS:
             drift = max(drift, abs(old[key] - new[key]))
             if abs(old[key] - new[key]) > tol:
@@ -313,6 +342,11 @@ def verify_record(record_dir: Path) -> list[Verdict]:
         raise ValueError(f"{record_dir} has no {POLICY} (recorded before records kept the "
                          "policy): there is nothing to evaluate again")
     verdicts = []
+    provenance = record_dir / "provenance.json"
+    facts = json.loads(provenance.read_text()).get("machine") if provenance.exists() else None
+    same_machine = rounds_like_this_machine(facts)
+    how = ("same" if same_machine else "another (or an unrecorded) machine's rounding: within "
+           f"{CROSS_MACHINE_SUCCESSES:.0%} of the goals")
     with tempfile.TemporaryDirectory() as tmp:
         for which, name in EVAL_FILES.items():
             try:
@@ -330,7 +364,8 @@ def verify_record(record_dir: Path) -> list[Verdict]:
                                         f"{errors.getvalue().strip()}"))
                 continue
             again = json.loads((Path(tmp) / name).read_text())
-            problems, drift = compare_results(recorded["results"], again["results"])
+            problems, drift = compare_results(recorded["results"], again["results"],
+                                              same_machine=same_machine)
             if again["epoch"] != recorded["epoch"]:
                 problems.insert(0, f"the policy is of epoch {again['epoch']}, the "
                                    f"evaluation of epoch {recorded['epoch']}")
@@ -338,7 +373,7 @@ def verify_record(record_dir: Path) -> list[Verdict]:
                               for r in recorded["results"])
             verdicts.append(Verdict(
                 str(record_dir), which, not problems, "; ".join(problems)
-                or f"same success ({rates}); errors within {drift:.1e}"))
+                or f"{how} success ({rates}); errors within {drift:.1e}"))
     return verdicts
 
 

@@ -7,12 +7,13 @@ so these work on the cell summaries of ``run_stats.cell_summary``: plain dicts, 
 from __future__ import annotations
 
 import math
-from statistics import fmean, pstdev
+from statistics import fmean, stdev
 from typing import Any
 
 
 def mean_std(values: list[float]) -> dict[str, Any]:
-    """Mean, population SD and the values themselves, so a table can show n and spread.
+    """Mean, sample SD (n - 1 in the denominator: the seeds are a sample of all seeds) and
+    the values themselves, so a table can show n and spread.
 
     Args:
         values: One value per seed.
@@ -22,7 +23,7 @@ def mean_std(values: list[float]) -> dict[str, Any]:
         for one.
     """
     return {"mean": fmean(values) if values else None,
-            "std": pstdev(values) if len(values) > 1 else 0.0 if values else None,
+            "std": stdev(values) if len(values) > 1 else 0.0 if values else None,
             "per_seed": values}
 
 

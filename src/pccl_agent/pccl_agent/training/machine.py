@@ -24,16 +24,40 @@ def cpu_model() -> str:
     return "unknown"
 
 
+def vector_isa() -> str:
+    """The instruction set torch's CPU kernels dispatch to (AVX2, AVX512, ...): two CPUs of
+    one model name can differ here, and with it the rounding of every float32 kernel."""
+    try:
+        import torch
+
+        return str(torch.backends.cpu.get_cpu_capability())
+    except Exception:  # no torch, or one without the query: not a fact this machine gives
+        return "unknown"
+
+
 def machine_facts() -> dict[str, str]:
-    """CPU model, core count, Python and the versions of the numeric libraries."""
+    """CPU model and vector ISA, core count, Python and the numeric libraries' versions."""
     versions = {}
     for module in ("numpy", "torch", "mujoco", "pinocchio"):
         try:
             versions[module] = __import__(module).__version__
         except Exception:  # a missing or broken library is a fact too: left out
             continue
-    return {"cpu": cpu_model(), "cores": str(os.cpu_count()),
+    return {"cpu": cpu_model(), "isa": vector_isa(), "cores": str(os.cpu_count()),
             "python": platform.python_version(), **versions}
+
+
+ROUNDING_FACTS = ("cpu", "isa", "numpy", "torch", "mujoco", "pinocchio")
+"""The machine facts that decide how a float computation rounds (not the core count)."""
+
+
+def rounds_like_this_machine(facts: dict[str, str] | None) -> bool:
+    """Whether a result made on a machine with ``facts`` must repeat here bit for bit: every
+    rounding fact recorded and equal to this machine's."""
+    if not facts:
+        return False
+    here = machine_facts()
+    return all(key in facts and facts[key] == here.get(key) for key in ROUNDING_FACTS)
 
 
 def source_commit() -> dict[str, str | bool]:
