@@ -1,0 +1,103 @@
+train:
+  epochs: 1500
+  episodes_per_epoch: 10
+  eval_every: 50
+  eval_goals: 100
+  seed: 0
+  transport: inproc
+  arm_mode: kinematic
+  buffer_size: 5000000
+  checkpoint_every: 100
+  persist_replay: true
+  run_dir: runs/experiments/ablations-1500ep/precise-gain-0.25+log-reward+planar-wrist+arms-10+hidden-256x256+batch-256x32-s0
+  arm_timeout_s: 10.0
+  curriculum_timeout_s: 10.0
+  discovery_timeout_s: 30.0
+  arm_recovery_timeout_s: 120.0
+  num_arms: 10
+  random_start_fraction: 0.0
+  lockstep_busy_poll_s: 0.002
+  pin_cpus: false
+  max_node_restarts: 3
+  spawn_nodes: true
+  namespace: ''
+  progress: false
+  tensorboard: true
+task:
+  reward: dense
+  dense_shape: log
+  position_weight: 0.5
+  orientation_weight: 0.5
+  sparse_penalty: -0.02
+  orientation_distance: geodesic
+  encoding: rpy
+  max_steps: 100
+  wrist_coupling: true
+  wrist_coupling_rule: planar
+  action_scale: 0.5235987755982988
+  goal_error_features: true
+  goal_error_clip: 20.0
+  goal_error_units: direction
+  step_scaling: goal_distance
+  step_gain: 0.25
+  min_step: 0.001
+ddpg:
+  gamma: 0.98
+  tau: 0.01
+  actor_lr: 0.0001
+  critic_lr: 0.001
+  hidden:
+  - 256
+  - 256
+  batch_size: 256
+  action_noise: 0.1
+  random_action_prob: 0.3
+  updates_per_epoch: 32
+  normalize_inputs: false
+  norm_clip: 5.0
+  norm_eps: 0.01
+  torch_threads: 1
+  algorithm: ddpg
+  target_noise: 0.2
+  target_noise_clip: 0.5
+  policy_delay: 2
+  sac_init_alpha: 0.1
+  clip_target_q: false
+  target_q_max: 1.0
+curriculum:
+  kind: power
+  e0: 0.15
+  em: 0.02
+  decay_epochs: 500
+  alpha: 0.8
+  steps: 5
+  adaptive_target: 0.5
+  adaptive_window: 10
+  adaptive_factor: 0.8
+goals:
+  sampling_lower:
+  - -3.141592653589793
+  - -3.141592653589793
+  - -2.827433388230814
+  - -3.141592653589793
+  - -3.141592653589793
+  - -3.141592653589793
+  sampling_upper:
+  - 3.141592653589793
+  - 0.0
+  - 2.827433388230814
+  - 3.141592653589793
+  - 3.141592653589793
+  - 3.141592653589793
+  wrist_coupling: true
+  wrist_coupling_rule: planar
+  table_height: 0.0
+  min_clearance: 0.05
+  max_tries: 10000
+replay:
+  her_strategy: none
+  her_k: 4
+  epsilon_relabel: none
+  epsilon_relabel_prob: 0.5
+  epsilon_min: 0.005
+  epsilon_max: 0.25
