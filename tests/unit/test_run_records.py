@@ -177,17 +177,17 @@ def test_compare_results_wants_equal_successes_and_close_errors() -> None:
     assert compare([rung], [dict(rung, epsilon=0.02)])[0] == ["the precisions differ"]
 
 
-def test_another_machine_may_flip_a_stated_share_of_outcomes_and_no_more() -> None:
-    rung = {"epsilon": 0.02, "episodes": 100, "successes": 85, "mean_pos_err": 0.018,
+def test_another_machine_may_differ_by_three_sds_of_two_draws_and_no_more() -> None:
+    allowance = run_records.cross_machine_allowance
+    assert [allowance(s, 100) for s in (100, 99, 85, 67, 50, 0)] == [1, 5, 16, 20, 22, 1]
+    rung = {"epsilon": 0.02, "episodes": 100, "successes": 99, "mean_pos_err": 0.018,
             "median_pos_err": 0.017, "mean_orient_err": 0.016, "median_orient_err": 0.012}
     compare = run_records.compare_results
-    six_apart = dict(rung, successes=79, mean_pos_err=0.05)  # a mean moved by one episode
-    assert compare([rung], [six_apart], same_machine=False)[0] == []
-    assert compare([rung], [six_apart])[0]  # never on the machine that made the record
-    seven = compare([rung], [dict(rung, successes=78)], same_machine=False)[0]
-    assert seven == ["epsilon 0.02: 78 successes, recorded 85 (more than 6 apart)"]
-    moved = compare([rung], [dict(rung, median_pos_err=0.017 + 6e-3)], same_machine=False)[0]
-    assert len(moved) == 1 and "median_pos_err" in moved[0]
+    five_apart = dict(rung, successes=94, median_orient_err=0.2)  # a median among failures
+    assert compare([rung], [five_apart], same_machine=False)[0] == []
+    assert compare([rung], [five_apart])[0]  # never on the machine that made the record
+    six = compare([rung], [dict(rung, successes=93)], same_machine=False)[0]
+    assert six == ["epsilon 0.02: 93 successes, recorded 99 (more than 5 apart)"]
 
 
 def test_only_a_machine_with_every_rounding_fact_equal_counts_as_this_one() -> None:

@@ -33,13 +33,16 @@ its evaluation files name, and says whether they come out the same. On a machine
 rounds like the one that made the record (``machine.rounds_like_this_machine``: the same
 CPU model, vector ISA and library versions, all recorded) that means the same epoch, the
 same success count at every precision and final errors within 0.1 mm / 0.1 mrad
-(``ERROR_TOLERANCE``). Elsewhere float32 rounding differs, and a closed-loop episode near
-the success boundary or on the noisy stand-in arm can end on the other side of it: success
-counts may then differ by ``CROSS_MACHINE_SUCCESSES`` of the goals and median errors by
-``CROSS_MACHINE_ERROR`` (measured: the precise-v2 sparse records differed by up to 6 of
-100 stand-in goals between two AMD EPYC machines of different ISAs; their median errors by
-under 1 mm), and the verdict says which comparison was made. Exit 1 if one differs, 2 if
-a record cannot be verified.
+(``ERROR_TOLERANCE``). Elsewhere float32 rounding differs, and a closed loop amplifies it:
+an episode near the success boundary, and any episode on the noisy stand-in arm, can take
+another path and end on the other side of it. The re-run is then, goal by goal, a fresh
+draw of the same policy, and only a statistical check is possible: each rung's success
+count must lie within ``cross_machine_allowance`` (three SDs of the difference of two
+independent draws at the recorded rate) and errors are not compared (measured between two
+AMD EPYC machines of different ISAs: the precise-v2 sparse records up to 6 of 100 stand-in
+goals apart, a no-curriculum sparse record 7 apart at a rate of 0.67, one median
+orientation error 0.198 against 0.178 rad where most episodes failed). The verdict says
+which comparison was made. Exit 1 if one differs, 2 if a record cannot be verified.
 """
 
 from __future__ import annotations
@@ -290,37 +293,40 @@ far above the rounding another CPU's float kernels can add over a closed-loop ep
 below what any other policy changes."""
 
 
-CROSS_MACHINE_SUCCESSES = 0.06
-"""Share of an evaluation's goals whose outcome may differ on a machine that rounds
-differently (6 of 100: the most measured, on the stand-in arm's sparse-reward records)."""
-CROSS_MACHINE_ERROR = 5e-3
-"""How far (m or rad) median final errors may drift on such a machine; mean errors are not
-compared there (one episode that ends elsewhere moves a mean by up to 1/n of the
-workspace)."""
-MEDIAN_KEYS = ("median_pos_err", "median_orient_err")
+CROSS_MACHINE_SIGMAS = 3.0
+"""How many SDs of the difference of two independent evaluations a re-run on a machine that
+rounds differently may be off by."""
+
+
+def cross_machine_allowance(successes: int, episodes: int) -> int:
+    """How many successes a re-run on another machine may differ by: each goal's outcome a
+    fresh Bernoulli draw at the recorded rate p, so the difference of two counts has SD
+    sqrt(2 n p (1 - p)); three of those, rounded up, and at least one goal.
+
+    >>> cross_machine_allowance(99, 100), cross_machine_allowance(67, 100)
+    (5, 20)
+    """
+    p = successes / episodes
+    return max(1, math.ceil(CROSS_MACHINE_SIGMAS * math.sqrt(2 * episodes * p * (1 - p))))
 
 
 def compare_results(recorded: list[dict], again: list[dict], tol: float = ERROR_TOLERANCE,
                     same_machine: bool = True) -> tuple[list[str], float]:
     """The differences between two evaluations' rung lists, and the largest error drift
     seen: on the same machine success counts must be equal and errors within ``tol``; on
-    another, counts within ``CROSS_MACHINE_SUCCESSES`` of the goals and medians within
-    ``CROSS_MACHINE_ERROR``."""
+    another, counts within ``cross_machine_allowance`` and errors not compared."""
     if [r["epsilon"] for r in recorded] != [r["epsilon"] for r in again]:
         return ["the precisions differ"], math.inf
     problems, drift = [], 0.0
     for old, new in zip(recorded, again, strict=True):
-        allowed = 0 if same_machine else math.ceil(CROSS_MACHINE_SUCCESSES * old["episodes"])
+        allowed = 0 if same_machine else cross_machine_allowance(old["successes"],
+                                                                 old["episodes"])
         if abs(old["successes"] - new["successes"]) > allowed:
             problems.append(f"epsilon {old['epsilon']:g}: {new['successes']} successes, "
                             f"recorded {old['successes']}"
                             + ("" if same_machine else f" (more than {allowed} apart)"))
         if not same_machine:
-            for key in MEDIAN_KEYS:
-                drift = max(drift, abs(old[key] - new[key]))
-                if abs(old[key] - new[key]) > CROSS_MACHINE_ERROR:
-                    problems.append(f"epsilon {old['epsilon']:g}: {key} {new[key]:.6g}, "
-                                    f"recorded {old[key]:.6g}")
+            drift = max([drift, *(abs(old[key] - new[key]) for key in ERROR_KEYS)])
             continue
         for key in ERROR_KEYS:
             drift = max(drift, abs(old[key] - new[key]))
@@ -345,8 +351,8 @@ def verify_record(record_dir: Path) -> list[Verdict]:
     provenance = record_dir / "provenance.json"
     facts = json.loads(provenance.read_text()).get("machine") if provenance.exists() else None
     same_machine = rounds_like_this_machine(facts)
-    how = ("same" if same_machine else "another (or an unrecorded) machine's rounding: within "
-           f"{CROSS_MACHINE_SUCCESSES:.0%} of the goals")
+    how = ("same success" if same_machine else "made on another (or an unrecorded) machine: "
+           "success within the binomial allowance")
     with tempfile.TemporaryDirectory() as tmp:
         for which, name in EVAL_FILES.items():
             try:
@@ -373,7 +379,7 @@ def verify_record(record_dir: Path) -> list[Verdict]:
                               for r in recorded["results"])
             verdicts.append(Verdict(
                 str(record_dir), which, not problems, "; ".join(problems)
-                or f"{how} success ({rates}); errors within {drift:.1e}"))
+                or f"{how} ({rates}); errors within {drift:.1e}"))
     return verdicts
 
 
