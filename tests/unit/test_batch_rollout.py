@@ -80,3 +80,16 @@ def test_more_goals_than_arms_is_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"1\.\.2 goals"):
         run_episodes(trainer.task, trainer.agent, trainer.arm_batch, trainer.eval_goals[:3],
                      0.1, explore=False, rng=None, collect=False)
+
+
+def test_a_seeded_run_on_n_arms_is_deterministic(tmp_path: Path) -> None:
+    rows = []
+    for name in ("a", "b"):
+        config = _config("precise", num_arms=3)
+        config.train.episodes_per_epoch = 4  # a last chunk of one arm: uneven batches too
+        config.ddpg.updates_per_epoch = 4
+        trainer = _trainer(tmp_path / name, config, batch=True)
+        rows.append([trainer.train_epoch(epoch) for epoch in range(2)])
+    strip = [[{k: v for k, v in row.items() if k != "wall_s"} for row in run] for run in rows]
+    assert strip[0] == strip[1]
+    assert strip[0][1]["env_steps"] > strip[0][0]["env_steps"] > 0
