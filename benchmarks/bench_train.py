@@ -9,7 +9,7 @@ no policy, no learner: the ceiling). Rows run in interleaved rounds so a noisy n
 hits all alike; each figure is the median round.
 
     .venv/bin/python benchmarks/bench_train.py
-    .venv/bin/python benchmarks/bench_train.py --epochs 5 --rounds 3 --hidden 256,256
+    .venv/bin/python benchmarks/bench_train.py --modes kinematic --hidden 256,256
 """
 
 from __future__ import annotations
@@ -89,7 +89,8 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=3, help="interleaved rounds (median)")
     p.add_argument("--arms", default="1,10", help="arm counts N to compare")
     p.add_argument("--modes", default="kinematic,dynamic")
-    p.add_argument("--hidden", default="256,256", help="actor/critic hidden sizes")
+    p.add_argument("--hidden", default="512,256,64",
+                   help="actor/critic hidden sizes (default: the preset's, Table I)")
     args = p.parse_args()
     hidden = tuple(int(h) for h in args.hidden.split(","))
     rows = [(mode, int(n)) for mode in args.modes.split(",") for n in args.arms.split(",")]
