@@ -238,3 +238,66 @@ def test_impossible_box_raises_after_max_tries(kin: UR5eKinematics) -> None:
 
 def test_default_config_is_valid() -> None:
     GoalSamplerConfig().validate()
+
+
+# -- top-down and side goals (the any-pose task) --------------------------------------------
+def _approach_axes(goals, kinematics) -> np.ndarray:
+    return np.stack([kinematics.fk(g.joint_positions).rotation[:, 2] for g in goals])
+
+
+def _free_config(**fields) -> GoalSamplerConfig:
+    return GoalSamplerConfig(wrist_coupling=False, **fields)
+
+
+def test_top_down_goals_point_the_tool_down_and_are_reached_by_their_joints() -> None:
+    kin = UR5eKinematics()
+    config = _free_config(top_down_fraction=1.0)
+    sampler = GoalSampler(config, kin, seed=3)
+    goals = [sampler.sample() for _ in range(60)]
+    axes = _approach_axes(goals, kin)
+    assert np.all(axes[:, 2] <= -math.cos(config.approach_cone) + 1e-9)
+    lower, upper = np.array(config.sampling_lower), np.array(config.sampling_upper)
+    for g in goals:
+        pose = kin.fk(g.joint_positions)
+        np.testing.assert_allclose(pose.position, g.position, atol=1e-12)
+        assert np.all(g.joint_positions >= lower - 1e-9)
+        assert np.all(g.joint_positions <= upper + 1e-9)
+        assert sampler.is_valid(g.joint_positions)
+
+
+def test_side_goals_approach_horizontally_and_away_from_the_base() -> None:
+    kin = UR5eKinematics()
+    config = _free_config(side_fraction=1.0)
+    sampler = GoalSampler(config, kin, seed=4)
+    goals = [sampler.sample() for _ in range(60)]
+    axes = _approach_axes(goals, kin)
+    assert np.all(np.abs(axes[:, 2]) <= math.sin(config.approach_cone) + 1e-9)
+    radial = np.stack([g.position[:2] / np.linalg.norm(g.position[:2]) for g in goals])
+    horizontal = axes[:, :2] / np.linalg.norm(axes[:, :2], axis=1, keepdims=True)
+    assert np.all(np.sum(radial * horizontal, axis=1) >= math.cos(math.pi / 4) - 1e-9)
+
+
+def test_a_mix_draws_each_kind_in_its_share_and_uniform_goals_rarely_point_down() -> None:
+    kin = UR5eKinematics()
+    sampler = GoalSampler(_free_config(top_down_fraction=0.4, side_fraction=0.3), kin, seed=5)
+    axes = _approach_axes([sampler.sample() for _ in range(300)], kin)
+    down = np.mean(axes[:, 2] <= -math.cos(math.radians(15.0)) + 1e-9)
+    assert 0.3 <= down <= 0.5  # 0.4 asked for (binomial SD 0.03), plus what uniform gives
+    uniform = GoalSampler(_free_config(), kin, seed=5)
+    plain = _approach_axes([uniform.sample() for _ in range(300)], kin)
+    assert np.mean(plain[:, 2] <= -math.cos(math.radians(15.0))) < 0.1
+
+
+@pytest.mark.parametrize("fields, match", [
+    ({"top_down_fraction": 0.7, "side_fraction": 0.5}, "sum"),
+    ({"side_fraction": -0.1}, ">= 0"),
+    ({"approach_cone": 2.0}, "approach_cone"),
+])
+def test_bad_approach_settings_are_refused(fields: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        _free_config(**fields).validate()
+
+
+def test_approach_goals_need_the_wrist_coupling_off() -> None:
+    with pytest.raises(ValueError, match="wrist_coupling false"):
+        GoalSamplerConfig(top_down_fraction=0.5).validate()

@@ -5,6 +5,15 @@ wrist coupling on, wrist_1 follows shoulder_lift and elbow as in the paper's act
 equation, so goals have the same fixed tool roll that the coupled policy can reach.
 Poses whose forearm, wrist or tool would be below the table plane are rejected.
 Pinocchio FK, no MuJoCo.
+
+Uniform joint angles rarely point the tool straight down or sideways, the two approaches a
+grasp or push planner asks for first. With ``top_down_fraction`` / ``side_fraction`` (the
+any-pose task, wrist coupling off) that share of goals keeps the position of a uniform
+joint draw but takes a grasp orientation: the tool's approach axis (tool0 z) within
+``approach_cone`` of straight down, or of horizontal pointing away from the base (within
+45 degrees of the radial direction), with a uniform roll about it. The closed-form IK
+(``pccl_sim_bridge.analytic_ik``) then finds the joint vector inside the sampling box
+nearest the drawn one; a pose with none, or only ones that hit the table, is drawn again.
 """
 
 from __future__ import annotations
@@ -17,7 +26,8 @@ import numpy as np
 
 from pccl_agent.task.wrist import WRIST_COUPLING_RULES, couple_wrist
 from pccl_msgs_py.contract import NUM_JOINTS, POSITION_LIMITS
-from pccl_sim_bridge.kinematics import UR5eKinematics
+from pccl_sim_bridge.analytic_ik import ik_within_limits
+from pccl_sim_bridge.kinematics import UR5eKinematics, canonical_quat_xyzw
 
 PI = math.pi
 
@@ -47,6 +57,14 @@ class GoalSamplerConfig:
     """Forearm, wrists and tool0 must stay this far above the table (m)."""
     max_tries: int = 10_000
     """Rejection-sampling attempts before giving up with an error."""
+    top_down_fraction: float = 0.0
+    """Share of goals whose tool approach axis points down (within ``approach_cone``): a
+    top-down grasp. Needs the wrist coupling off (a coupled wrist cannot take them)."""
+    side_fraction: float = 0.0
+    """Share of goals whose approach axis is horizontal (within ``approach_cone``) and
+    points away from the base: a side grasp or a push."""
+    approach_cone: float = math.radians(15.0)
+    """How far (rad) a top-down or side goal's approach axis may tilt from the ideal."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -63,6 +81,15 @@ class GoalSamplerConfig:
             raise ValueError("table_height and min_clearance must be finite")
         if self.max_tries < 1:
             raise ValueError(f"max_tries must be >= 1, got {self.max_tries}")
+        fractions = (self.top_down_fraction, self.side_fraction)
+        if not all(math.isfinite(f) and f >= 0.0 for f in fractions) or sum(fractions) > 1.0:
+            raise ValueError("top_down_fraction and side_fraction must be >= 0 with a sum "
+                             f"<= 1, got {self.top_down_fraction} and {self.side_fraction}")
+        if sum(fractions) > 0 and self.wrist_coupling:
+            raise ValueError("top-down and side goals need goals.wrist_coupling false: a "
+                             "coupled wrist_1 cannot point the tool down or sideways freely")
+        if not 0.0 <= self.approach_cone <= math.pi / 2:
+            raise ValueError(f"approach_cone must lie in [0, pi/2], got {self.approach_cone}")
         if self.wrist_coupling_rule not in WRIST_COUPLING_RULES:
             raise ValueError(f"wrist_coupling_rule must be one of {WRIST_COUPLING_RULES}, "
                              f"got '{self.wrist_coupling_rule}'")
@@ -99,10 +126,16 @@ class GoalSampler:
         ``on_first_branch``), drawn by rejection from the same box.
 
         Raises RuntimeError if ``max_tries`` draws all hit the table or were refused."""
-        for _ in range(self.config.max_tries):
+        cfg = self.config
+        for _ in range(cfg.max_tries):
             q = self.rng.uniform(self._lower, self._upper)
-            if self.config.wrist_coupling:
-                q = couple_wrist(q, rule=self.config.wrist_coupling_rule)
+            if cfg.wrist_coupling:
+                q = couple_wrist(q, rule=cfg.wrist_coupling_rule)
+            kind = self.rng.random() if cfg.top_down_fraction + cfg.side_fraction > 0 else 1.0
+            if kind < cfg.top_down_fraction + cfg.side_fraction:
+                q = self._with_approach(q, top_down=kind < cfg.top_down_fraction)
+                if q is None:
+                    continue
             if (accept is None or accept(q)) and self.is_valid(q):
                 pose = self.kinematics.fk(q)
                 return Goal(q, pose.position, pose.quat_xyzw)
@@ -111,3 +144,35 @@ class GoalSampler:
             f"no valid goal in {self.config.max_tries} draws: the sampling box "
             f"{self._lower.tolist()}..{self._upper.tolist()} is (nearly) all below the "
             f"table{refused}")
+
+    def _with_approach(self, q: np.ndarray, top_down: bool) -> np.ndarray | None:
+        """The joint vector (inside the sampling box, nearest ``q``) that puts the tool where
+        ``q`` does with a top-down or side approach, or None if the box has none."""
+        position = self.kinematics.fk(q).position
+        cone = self.config.approach_cone
+        tilt = cone * math.sqrt(self.rng.random())  # uniform over the cone's cap
+        heading = self.rng.uniform(-PI, PI)
+        if top_down:
+            axis = np.array([math.sin(tilt) * math.cos(heading),
+                             math.sin(tilt) * math.sin(heading), -math.cos(tilt)])
+        else:
+            azimuth = math.atan2(position[1], position[0]) + self.rng.uniform(-PI / 4, PI / 4)
+            elevation = self.rng.uniform(-cone, cone)
+            axis = np.array([math.cos(elevation) * math.cos(azimuth),
+                             math.cos(elevation) * math.sin(azimuth), math.sin(elevation)])
+        rotation = _frame_with_z(axis, roll=self.rng.uniform(-PI, PI))
+        box = np.stack([self._lower, self._upper], axis=1)
+        solutions = ik_within_limits(position, canonical_quat_xyzw(rotation), nearest_to=q,
+                                     limits=box)
+        return solutions[0] if len(solutions) else None
+
+
+def _frame_with_z(z_axis: np.ndarray, roll: float) -> np.ndarray:
+    """A rotation matrix whose z column is ``z_axis`` (unit), turned by ``roll`` about it."""
+    z = z_axis / np.linalg.norm(z_axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    c, s = math.cos(roll), math.sin(roll)
+    return np.column_stack([c * x + s * y, -s * x + c * y, z])
