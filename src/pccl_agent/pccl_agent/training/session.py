@@ -130,7 +130,8 @@ class TrainingSession:
             most = min(t.buffer_size, t.epochs * t.episodes_per_epoch * cfg.task.max_steps)
             lines.append(f"train: replay saved with each checkpoint in "
                          f"{self.run_dir / REPLAY_DIR}: {per} B a transition, at most "
-                         f"{per * most / 1e6:,.0f} MB for this run ({most:,} transitions)")
+                         f"{per * most / 1e6:,.{0 if per * most >= 1e7 else 1}f} MB for this run "
+                         f"({most:,} transitions)")
         else:
             lines.append("train: replay NOT saved (train.persist_replay=false): a --resume "
                          "continues from an empty replay buffer")
