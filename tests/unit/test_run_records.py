@@ -209,3 +209,16 @@ def test_verify_refuses_a_record_without_a_policy(tmp_path: Path,
     assert run_records.main(["--verify", str(record), str(tmp_path / "nothing")]) == 2
     err = capsys.readouterr().err
     assert "has no policy.pt" in err and "not a whole run record" in err
+
+
+def test_an_interrupt_stops_the_whole_verify(monkeypatch: pytest.MonkeyPatch,
+                                             capsys: pytest.CaptureFixture) -> None:
+    tried = []
+
+    def interrupted(record_dir: Path):
+        tried.append(record_dir)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(run_records, "verify_record", interrupted)
+    assert run_records.main(["--verify", "a", "b"]) == 130
+    assert tried == [Path("a")] and "interrupted at a" in capsys.readouterr().err

@@ -60,7 +60,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pccl_agent.training.machine import rounds_like_this_machine
-from pccl_msgs_py.exit_codes import EXIT_FAILED, EXIT_OK, EXIT_USAGE
+from pccl_msgs_py.exit_codes import (
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    EXIT_OK,
+    EXIT_USAGE,
+    sigterm_as_interrupt,
+)
 
 DEFAULT_RECORDS = Path("docs/results/runs")
 """Where records live in the repository."""
@@ -364,6 +370,8 @@ def verify_record(record_dir: Path) -> list[Verdict]:
             with contextlib.redirect_stdout(io.StringIO()), \
                     contextlib.redirect_stderr(io.StringIO()) as errors:
                 code = evaluate.main(args)
+            if code == EXIT_INTERRUPTED:  # Ctrl-C or SIGTERM stops the whole verify
+                raise KeyboardInterrupt(f"interrupted while evaluating {record_dir / name}")
             if code != 0:
                 verdicts.append(Verdict(str(record_dir), which, False,
                                         f"evaluate exited {code}: "
@@ -412,17 +420,22 @@ def _verify_main(records: list[Path]) -> int:
     """0 if every record's evaluations came out the same, 1 if one differs, 2 if one could
     not be verified at all (every record is tried either way)."""
     differs = unverifiable = False
-    for record_dir in records:
-        try:
-            verdicts = verify_record(record_dir)
-        except (ValueError, OSError) as exc:
-            print(f"run_records: cannot verify: {exc}", file=sys.stderr)
-            unverifiable = True
-            continue
-        for v in verdicts:
-            differs |= not v.matches
-            print(f"{'ok  ' if v.matches else 'DIFF'} {v.record} {v.evaluation}: {v.detail}",
-                  flush=True)
+    with sigterm_as_interrupt():
+        for record_dir in records:
+            try:
+                verdicts = verify_record(record_dir)
+            except (ValueError, OSError) as exc:
+                print(f"run_records: cannot verify: {exc}", file=sys.stderr)
+                unverifiable = True
+                continue
+            except KeyboardInterrupt:
+                print(f"run_records: interrupted at {record_dir}; the records before it are "
+                      "verified above", file=sys.stderr)
+                return EXIT_INTERRUPTED
+            for v in verdicts:
+                differs |= not v.matches
+                print(f"{'ok  ' if v.matches else 'DIFF'} {v.record} {v.evaluation}: "
+                      f"{v.detail}", flush=True)
     return EXIT_USAGE if unverifiable else EXIT_FAILED if differs else EXIT_OK
 
 
