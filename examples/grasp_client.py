@@ -26,9 +26,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from push_and_grasp_client import (
     EXIT_OK,
     EXIT_TIMEOUT,
-    GOAL_TOPIC,
-    PushGraspClient,
     Waypoint,
+    add_client_arguments,
+    reach_all,
     summary,
 )
 
@@ -69,31 +69,14 @@ def main(argv: list[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--count", type=int, default=4, help="poses per approach (default 4)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the poses (default 0)")
-    parser.add_argument("--namespace", default="", help="namespace of the serve node")
-    parser.add_argument("--timeout", type=float, default=60.0,
-                        help="seconds to wait for each result (default 60)")
-    parser.add_argument("--discovery-timeout", type=float, default=30.0,
-                        help="seconds to wait for the serve node (default 30)")
+    add_client_arguments(parser)
     args = parser.parse_args(argv)
     if args.count < 1:
         parser.error(f"--count must be >= 1, got {args.count}")
     poses = grasp_poses(args.count, args.seed)
-    client = PushGraspClient(args.namespace)
-    rows: list[tuple[Waypoint, DiagnosticStatus | None]] = []
-    try:
-        if not client.wait_for_server(args.discovery_timeout):
-            print(f"grasp_client: no serve node on {client.node.resolve_topic_name(GOAL_TOPIC)}"
-                  f" within {args.discovery_timeout:g} s", file=sys.stderr)
-            return EXIT_TIMEOUT
-        for pose in poses:
-            result = client.reach(pose, args.timeout)
-            rows.append((pose, result))
-            if result is None:
-                break
-    except KeyboardInterrupt:
-        pass
-    finally:
-        client.close()
+    rows = reach_all("grasp_client", args, poses)
+    if rows is None:
+        return EXIT_TIMEOUT
     print(summary(rows))
     print(tally(rows))
     if len(rows) < len(poses) or any(r is None for _, r in rows):

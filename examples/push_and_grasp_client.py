@@ -154,32 +154,47 @@ def summary(rows: list[tuple[Waypoint, DiagnosticStatus | None]]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_client_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options every goal client takes: where serve is and how long to wait."""
     parser.add_argument("--namespace", default="", help="namespace of the serve node")
     parser.add_argument("--timeout", type=float, default=60.0,
                         help="seconds to wait for each result (default 60)")
     parser.add_argument("--discovery-timeout", type=float, default=30.0,
                         help="seconds to wait for the serve node (default 30)")
-    args = parser.parse_args(argv)
+
+
+def reach_all(name: str, args: argparse.Namespace, poses: tuple[Waypoint, ...] | list[Waypoint]
+              ) -> list[tuple[Waypoint, DiagnosticStatus | None]] | None:
+    """Send ``poses`` one after another and collect each result; None if no serve node
+    appeared. Stops at the first pose without a result in time (the next one only makes
+    sense once this one is done) or at Ctrl-C."""
     client = PushGraspClient(args.namespace)
     rows: list[tuple[Waypoint, DiagnosticStatus | None]] = []
     try:
         if not client.wait_for_server(args.discovery_timeout):
-            print(f"push_and_grasp_client: no serve node on "
-                  f"{client.node.resolve_topic_name(GOAL_TOPIC)} within "
-                  f"{args.discovery_timeout:g} s", file=sys.stderr)
-            return EXIT_TIMEOUT
-        for waypoint in WAYPOINTS:
+            print(f"{name}: no serve node on {client.node.resolve_topic_name(GOAL_TOPIC)} "
+                  f"within {args.discovery_timeout:g} s", file=sys.stderr)
+            return None
+        for waypoint in poses:
             result = client.reach(waypoint, args.timeout)
             rows.append((waypoint, result))
             if result is None:
-                break  # the next pose only makes sense once this one is done
+                break
     except KeyboardInterrupt:
         pass
     finally:
         client.close()
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, allow_abbrev=False,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_client_arguments(parser)
+    args = parser.parse_args(argv)
+    rows = reach_all("push_and_grasp_client", args, WAYPOINTS)
+    if rows is None:
+        return EXIT_TIMEOUT
     print(summary(rows))
     complete = len(rows) == len(WAYPOINTS) and all(r is not None for _, r in rows)
     if not complete:
