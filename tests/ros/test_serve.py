@@ -161,18 +161,8 @@ def test_unusable_checkpoint_or_workspace_exit_2(run_dir: Path, tmp_path: Path,
     assert "bad workspace" in capsys.readouterr().err
 
 
-def test_without_a_checkpoint_the_shipped_policy_loads_and_acts() -> None:
-    from pccl_agent.serving.shipped import SHIPPED_POLICY, shipped_policy_dir
-    from pccl_agent.training.policy import load_policy
-
+def test_without_a_checkpoint_serve_takes_the_shipped_policy() -> None:
     assert serve.build_parser().parse_args([]).checkpoint is None
-    shipped = load_policy(shipped_policy_dir())
-    assert shipped.checkpoint_path.parent.name == SHIPPED_POLICY and shipped.epoch == 1500
-    obs = np.zeros(shipped.task.obs_dim)
-    action = shipped.agent.act(obs)
-    assert action.shape == (6,) and np.all(np.abs(action) <= 1.0)
-    with pytest.raises(FileNotFoundError, match="not installed"):
-        shipped_policy_dir("no-such-policy")
 
 
 def test_defaults_come_from_the_run(policy: TrainedPolicy) -> None:

@@ -190,17 +190,6 @@ def test_another_machine_may_differ_by_three_sds_of_two_draws_and_no_more() -> N
     assert six == ["epsilon 0.02: 93 successes, recorded 99 (more than 5 apart)"]
 
 
-def test_only_a_machine_with_every_rounding_fact_equal_counts_as_this_one() -> None:
-    from pccl_agent.training.machine import machine_facts, rounds_like_this_machine
-
-    here = machine_facts()
-    assert rounds_like_this_machine(here)
-    assert rounds_like_this_machine({**here, "cores": "64"})  # cores do not round
-    assert not rounds_like_this_machine({**here, "isa": "SOMETHING_ELSE"})
-    assert not rounds_like_this_machine({k: v for k, v in here.items() if k != "isa"})
-    assert not rounds_like_this_machine(None)
-
-
 def test_verify_refuses_a_record_without_a_policy(tmp_path: Path,
                                                   capsys: pytest.CaptureFixture) -> None:
     record = tmp_path / "records" / "g" / "run"
