@@ -47,15 +47,21 @@ def without_wall_time(run_dir: Path) -> list[dict[str, str]]:
 
 def kill_at_a_random_point(cmd: list[str], run_dir: Path, rng: random.Random) -> bool:
     """Start ``cmd``; once it has run two epochs more than the folder held, SIGKILL it
-    after a random delay. False if it finished first."""
+    after a random delay of up to 1.5 epochs (as long as the second of them took, so the
+    kill lands mid-epoch, mid-evaluation or mid-write on a fast machine or a slow one).
+    False if it finished first."""
     start_rows = len(rows(run_dir))
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60
+        first_new_row = None
         while len(rows(run_dir)) < start_rows + 2 and proc.poll() is None:
             assert time.monotonic() < deadline, "no progress within 60 s"
-            time.sleep(0.02)
-        time.sleep(rng.uniform(0.0, 0.6))  # an epoch is ~0.3 s: anywhere in one or two
+            if first_new_row is None and len(rows(run_dir)) > start_rows:
+                first_new_row = time.monotonic()
+            time.sleep(0.005)
+        epoch_s = time.monotonic() - (first_new_row or time.monotonic())
+        time.sleep(rng.uniform(0.0, 1.5 * max(epoch_s, 0.01)))
         if proc.poll() is not None:
             assert proc.returncode == 0, proc.stderr.read()[-2000:] if proc.stderr else ""
             return False
@@ -78,12 +84,17 @@ def test_a_run_killed_at_random_points_ends_as_the_unbroken_run(tmp_path: Path) 
     assert done.returncode == 0, done.stderr[-2000:]
 
     killed = tmp_path / "killed"
-    kills = 0
+    kills = resumed = 0
     cmd = train_cmd(*RUN, "--run-dir", str(killed))
     while kills < KILLS and kill_at_a_random_point(cmd, killed, rng):
         kills += 1
         cmd = train_cmd("--resume", str(killed), "--no-progress")
-    assert kills == KILLS, f"the run finished before {KILLS} kills (PCCL_KILL_SEED={seed})"
+        if load_checkpoint(killed / "checkpoint.pt")["epoch"] >= EPOCHS:
+            break  # killed after its last checkpoint: a resume finds it finished
+        resumed += 1
+    finished_when_killed = resumed < kills
+    assert kills == KILLS or finished_when_killed, (
+        f"the run finished before {KILLS} kills (PCCL_KILL_SEED={seed})")
     last = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     assert last.returncode == 0, f"PCCL_KILL_SEED={seed}: {last.stderr[-2000:]}"
 
@@ -95,7 +106,7 @@ def test_a_run_killed_at_random_points_ends_as_the_unbroken_run(tmp_path: Path) 
 
     # one resume per kill, each with the replay it had, at epochs that only grow
     resumes = json.loads((killed / "summary.json").read_text())["resumes"]
-    assert len(resumes) == KILLS, f"PCCL_KILL_SEED={seed}: {resumes}"
+    assert len(resumes) == resumed, f"PCCL_KILL_SEED={seed}: {resumes}"
     steps = {int(r["epoch"]) + 1: int(r["env_steps"]) for r in rows(unbroken)}
     for entry in resumes:
         assert entry["replay_restored"] is True
