@@ -7,7 +7,7 @@ STAMP := $(VENV)/.pccl-installed
 PACKAGES := src/pccl_msgs_py src/pccl_sim_bridge src/pccl_curriculum src/pccl_agent
 ARGS ?=
 
-.PHONY: venv train train-paper test lint bench experiments report fig1 clean-venv
+.PHONY: chromium venv train train-paper test lint bench experiments report fig1 clean-venv
 
 venv: $(STAMP)
 
@@ -17,6 +17,12 @@ $(STAMP): requirements.txt requirements-dev.txt $(foreach p,$(PACKAGES),$(p)/set
 	$(PY) -m pip install --quiet -r requirements.txt -r requirements-dev.txt
 	$(PY) -m pip install --quiet --no-deps $(foreach p,$(PACKAGES),-e $(p))
 	touch $@
+
+## The viewer's browser test drives Debian's headless chromium (Playwright's own download
+## cannot be fetched): install it where missing (as root).
+chromium:
+	command -v chromium >/dev/null || { apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; }
 
 ## Train the best measured recipe (train --preset precise) on the embedded simulator over
 ## DDS (pass flags with ARGS="...").
@@ -28,7 +34,7 @@ train-paper: $(STAMP)
 	$(PY) -m pccl_agent.apps.train --preset paper $(ARGS)
 
 ## Run the whole test suite (unit, ROS graph over real DDS, end-to-end smoke).
-test: $(STAMP)
+test: $(STAMP) chromium
 	$(PY) -m ruff check .
 	$(PY) -m pytest $(ARGS)
 
