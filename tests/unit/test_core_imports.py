@@ -89,6 +89,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_sim_bridge.clamping",
     "pccl_sim_bridge.arm_batch",  # MuJoCo only for the dynamic mode, imported late
     "pccl_sim_bridge.analytic_ik",
+    "pccl_sim_bridge.jacobian",
     "pccl_agent.training.batch_rollout",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""

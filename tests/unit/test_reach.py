@@ -349,3 +349,56 @@ def test_sparse_reward_does_not_read_the_dense_shape() -> None:
     assert linear[1].any() and not linear[1].all()
     np.testing.assert_array_equal(linear[0], log[0])
     np.testing.assert_array_equal(linear[1], log[1])
+
+
+# -- the damped-least-squares step as an input ---------------------------------------------
+def jacobian_task(step_scaling: str = "goal_distance") -> ReachTask:
+    return ReachTask(TaskConfig(wrist_coupling=False, step_scaling=step_scaling,
+                                step_gain=0.25, jacobian_step_features=True))
+
+
+def test_jacobian_step_features_add_six_inputs_in_action_range() -> None:
+    plain = ReachTask(TaskConfig(wrist_coupling=False))
+    task = jacobian_task()
+    assert task.obs_dim == plain.obs_dim + 6
+    rng = np.random.default_rng(5)
+    joints = rng.uniform(-3, 3, (50, 6))
+    kin = UR5eKinematics()
+    tools = np.array([np.concatenate([p.position, p.quat_xyzw])
+                      for p in map(kin.fk, joints)])
+    goals = np.concatenate([rng.uniform(-0.5, 0.5, (50, 3)), random_quats(rng, 50)], 1)
+    states = np.concatenate([task.encode_pose(tools), joints], 1)
+    batch = task.observation(states, task.encode_pose(goals), np.full(50, 0.02))
+    features = batch[:, -6:]
+    assert np.all(np.abs(features) <= 1.0)
+    for i in range(50):  # the per-step path is the batch path
+        np.testing.assert_allclose(task.observation(states[i], task.encode_pose(goals[i]),
+                                                    0.02), batch[i], atol=1e-9)
+
+
+@pytest.mark.parametrize("step_scaling", ["fixed", "goal_distance"])
+def test_following_the_jacobian_step_converges_on_a_nearby_goal(step_scaling: str) -> None:
+    """Taking the feature as the action (the task's own increments, the FK of the arm)
+    closes a 5 cm / 0.1 rad error to under 1 mm / 1 mrad: the input says what it claims."""
+    task = jacobian_task(step_scaling)
+    kin = UR5eKinematics()
+    start = np.array([0.2, -1.4, 1.5, -1.7, -1.5, 0.3])
+    goal_pose = kin.fk(start + np.array([0.05, 0.04, -0.06, 0.05, 0.03, -0.04]))
+    desired7 = np.concatenate([goal_pose.position, goal_pose.quat_xyzw])
+    goal_vec = task.encode_pose(desired7)
+    q = start.copy()
+    for _ in range(60):
+        pose = kin.fk(q)
+        tool7 = np.concatenate([pose.position, pose.quat_xyzw])
+        state = np.concatenate([task.encode_pose(tool7), q])
+        action = task.observation(state, goal_vec, 0.01)[-6:]
+        q = q + task.action_to_increment(action, q, tool7, desired7)
+    pose = kin.fk(q)
+    d_pos, d_orient = task.distances(np.concatenate([pose.position, pose.quat_xyzw]),
+                                     desired7)
+    assert d_pos < 1e-3 and d_orient < 1e-3
+
+
+def test_jacobian_damping_must_be_positive() -> None:
+    with pytest.raises(ValueError, match="jacobian_damping"):
+        TaskConfig(jacobian_damping=0.0).validate()

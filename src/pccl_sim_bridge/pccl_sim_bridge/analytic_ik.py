@@ -59,7 +59,7 @@ LIMIT_TOL = 1e-9
 """A representative this far past a joint limit is rounding at the limit: clipped, not lost."""
 
 
-def _dh_transforms(theta: np.ndarray, a: float, d: float, alpha: float) -> np.ndarray:
+def dh_link_transforms(theta: np.ndarray, a: float, d: float, alpha: float) -> np.ndarray:
     """Standard DH transforms (..., 4, 4) for joint angles ``theta`` (...,) of one link."""
     c, s = np.cos(theta), np.sin(theta)
     ca, sa = math.cos(alpha), math.sin(alpha)
@@ -106,7 +106,7 @@ def fk_dh(q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=np.float64)
     t = np.broadcast_to(BASE_LINK_FROM_DH_BASE, (*q.shape[:-1], 4, 4))
     for i in range(NUM_JOINTS):  # a chain: each link needs the previous product
-        t = t @ _dh_transforms(q[..., i], DH_A[i], DH_D[i], DH_ALPHA[i])
+        t = t @ dh_link_transforms(q[..., i], DH_A[i], DH_D[i], DH_ALPHA[i])
     return t @ TOOL0_FROM_DH_FLANGE
 
 
@@ -206,8 +206,8 @@ def ik_solutions(position: np.ndarray, quat_xyzw: np.ndarray, *,
 
     # 4. shoulder_lift and elbow: T14 = A1^-1 T06 (A5 A6)^-1 holds joints 2..4 only, a planar
     #    two-link arm in frame 1's x-y plane: p14 = (a2 c2 + a3 c23, a2 s2 + a3 s23, d4).
-    a1 = _dh_transforms(q1, 0.0, d1, DH_ALPHA[0])
-    a56 = _dh_transforms(q5, 0.0, DH_D[4], DH_ALPHA[4]) @ _dh_transforms(q6, 0.0, d6, 0.0)
+    a1 = dh_link_transforms(q1, 0.0, d1, DH_ALPHA[0])
+    a56 = dh_link_transforms(q5, 0.0, DH_D[4], DH_ALPHA[4]) @ dh_link_transforms(q6, 0.0, d6, 0.0)
     t14 = _rigid_inverse(a1) @ t06 @ _rigid_inverse(a56)  # (4, 4, 4)
     px, py = t14[:, 0, 3], t14[:, 1, 3]
     c3, elbow_ok = _clip_unit((px**2 + py**2 - a2**2 - a3**2) / (2.0 * a2 * a3))

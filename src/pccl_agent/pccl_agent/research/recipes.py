@@ -195,6 +195,14 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           "task.wrist_coupling=false", "goals.wrist_coupling=false",
                           "train.num_arms=10")),
+    # The same task with the arm's damped-least-squares step towards the goal as an input
+    # (task.jacobian_step_features), on the faster networks of the row above it.
+    "precise-gain-0.25+log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+jacobian-step": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "task.wrist_coupling=false", "goals.wrist_coupling=false",
+                          "train.num_arms=10", "ddpg.hidden=[256, 256]",
+                          "ddpg.batch_size=256", "ddpg.updates_per_epoch=32",
+                          "task.jacobian_step_features=true")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",

@@ -22,6 +22,7 @@ from pccl_agent.task.rotations import (
 from pccl_agent.task.wrist import WRIST_COUPLING_RULES, coupled_wrist_1
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import MAX_STEP_RAD, NUM_JOINTS, POSITION_LIMITS
+from pccl_sim_bridge.jacobian import damped_least_squares, tool_jacobian
 
 REWARDS = ("dense", "sparse")
 ORIENTATION_DISTANCES = ("geodesic", "euler")
@@ -88,6 +89,16 @@ class TaskConfig:
     """Rad of step per metre-plus-radian of goal error (only with goal_distance)."""
     min_step: float = 1e-3
     """Smallest step (rad) of an action of 1 (only with goal_distance)."""
+    jacobian_step_features: bool = False
+    """Also give the networks the damped-least-squares joint step towards the goal, in
+    action units (the action that would make that step, clipped to [-1, 1]): 6 values from
+    the arm's own Jacobian (``pccl_sim_bridge.jacobian``) at the state's joints. With all six
+    joints free the policy otherwise has to learn the inverse Jacobian of the whole
+    workspace from reward alone; with it, it learns when to follow the local step and when
+    not (joint limits, the wrong IK branch). Recomputed from (state, goal), so relabelled
+    goals get their own."""
+    jacobian_damping: float = 0.05
+    """Damping of that least-squares step (only with jacobian_step_features)."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -124,6 +135,8 @@ class TaskConfig:
             raise ValueError(f"step_gain must be > 0, got {self.step_gain}")
         if not (0 < self.min_step <= self.action_scale):
             raise ValueError(f"min_step must be in (0, action_scale], got {self.min_step}")
+        if not (math.isfinite(self.jacobian_damping) and self.jacobian_damping > 0):
+            raise ValueError(f"jacobian_damping must be > 0, got {self.jacobian_damping}")
 
 
 class ReachTask:
@@ -138,6 +151,8 @@ class ReachTask:
         self.obs_dim = self.state_dim + self.goal_dim + 1  # UVFA: + epsilon
         if self.config.goal_error_features:
             self.obs_dim += 6 if self.config.goal_error_units == "epsilon" else 7
+        if self.config.jacobian_step_features:
+            self.obs_dim += NUM_JOINTS
         self.act_dim = NUM_JOINTS
 
     # -- encodings ---------------------------------------------------------------------
@@ -175,13 +190,33 @@ class ReachTask:
             parts = [state_vec, goal_vec, eps_one]
             if self.config.goal_error_features:
                 parts.append(self.goal_error_features(state_vec, goal_vec, eps_one))
+            if self.config.jacobian_step_features:
+                parts.append(self.jacobian_step(state_vec, goal_vec))
             return np.concatenate(parts)
         eps = np.asarray(epsilon, dtype=np.float64)[..., None] * np.ones(
             (*np.shape(state_vec)[:-1], 1))
         parts = [state_vec, goal_vec, eps]
         if self.config.goal_error_features:
             parts.append(self.goal_error_features(state_vec, goal_vec, eps))
+        if self.config.jacobian_step_features:
+            parts.append(self.jacobian_step(state_vec, goal_vec))
         return np.concatenate(parts, axis=-1)
+
+    def jacobian_step(self, state_vec: np.ndarray, goal_vec: np.ndarray) -> np.ndarray:
+        """(..., 6): the damped-least-squares joint step towards the goal, as the action
+        in [-1, 1] that would make it under this task's step scale (jacobian_step_features)."""
+        cfg = self.config
+        state_vec = np.asarray(state_vec, dtype=np.float64)
+        error = self.goal_error(state_vec, goal_vec)
+        joints = state_vec[..., self.goal_dim:self.goal_dim + NUM_JOINTS]
+        step = damped_least_squares(tool_jacobian(joints), error, cfg.jacobian_damping)
+        if cfg.step_scaling == "fixed":
+            scale = cfg.action_scale
+        else:  # the same step scale as action_to_increment, from the error's two norms
+            size = (np.linalg.norm(error[..., :3], axis=-1, keepdims=True)
+                    + np.linalg.norm(error[..., 3:], axis=-1, keepdims=True))
+            scale = np.clip(cfg.step_gain * size, cfg.min_step, cfg.action_scale)
+        return np.clip(step / scale, -1.0, 1.0)
 
     def goal_error_features(self, state_vec: np.ndarray, goal_vec: np.ndarray,
                             eps: np.ndarray) -> np.ndarray:
