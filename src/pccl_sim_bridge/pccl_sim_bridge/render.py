@@ -19,7 +19,6 @@ from pccl_sim_bridge.kinematics import UR5eKinematics
 from pccl_sim_bridge.sim_config import SimConfig
 from pccl_sim_bridge.simulator import build_model
 
-ARM_RGBA = (0.62, 0.72, 0.82, 1.0)
 TABLE_RGBA = (0.55, 0.52, 0.47, 1.0)
 
 
@@ -63,10 +62,8 @@ def render_arm(joint_sets: np.ndarray, goal7: np.ndarray, width: int, height: in
     The goal ``goal7`` (position + quat xyzw) is a sphere with an RGB axis triad, the tool's
     own frame a smaller triad. Raises RuntimeError when no OpenGL context can be made.
     """
-    model = build_model(SimConfig(mode="kinematic"))
-    for g in range(model.ngeom):
-        is_table = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) == "table"
-        model.geom_rgba[g] = TABLE_RGBA if is_table else ARM_RGBA
+    model = build_model(SimConfig(mode="kinematic"))  # the arm keeps the URDF's colours
+    model.geom_rgba[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table")] = TABLE_RGBA
     model.vis.headlight.ambient[:] = (0.45, 0.45, 0.45)
     model.vis.headlight.diffuse[:] = (0.6, 0.6, 0.6)
     model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)

@@ -51,7 +51,7 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
                 if method == "pccl":
                     decay = int(runs[0].config["curriculum"]["decay_epochs"])
                     ax.axvline(decay, color="grey", linestyle="--", linewidth=1)
-            ax.set_title(f"{label}, {reward} reward")
+            ax.set_title(f"{label}, {reward} reward{_final_epsilon(by_cell, reward)}")
             ax.set_xlabel("epoch")
             ax.grid(alpha=0.3)
             if column == "eval_success":
@@ -61,11 +61,20 @@ def plot_fig3(by_cell: dict[tuple[str, str], list[Run]], path: Path, title: str)
             else:
                 ax.text(0.5, 0.5, "no runs in this grid", ha="center", va="center",
                         transform=ax.transAxes, color="grey")
-    fig.suptitle(title + "  (band: ± 1 sample SD over the n seeds, success clipped to [0, 1];"
-                 " dashed: curriculum reaches e_m)")
+    fig.suptitle(title + "\nband: ± 1 sample SD over the n seeds (n in each legend), success "
+                 "clipped to [0, 1]; dashed: the curriculum reaches e_m")
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _final_epsilon(by_cell: dict[tuple[str, str], list[Run]], reward: str) -> str:
+    """`` (e_m = 0.02)`` from the runs of ``reward``: the precision every success is judged
+    at, which a reader needs beside the curve; several values are listed, none gives ''."""
+    values = sorted({r.em
+                     for method in ("ddpg", "pccl") for r in by_cell.get((reward, method), [])
+                     if r.complete})
+    return f" (e_m = {', '.join(f'{v:g}' for v in values)})" if values else ""
 
 
 FIGURE_COMMAND_KEY = "Comment"

@@ -8,14 +8,20 @@
   rpy), with pi/2 written to full double precision and the yaml's ~2e-11 m rounding
   residues dropped, so base_link -> tool0 equals UR's nominal DH to ~1e-15; limits from
   joint_limits.yaml; masses, CoMs and the cylinder-approximation inertias from
-  physical_parameters.yaml. Geometry is simple cylinders (for rendering only; the
-  simulator disables contacts). Frames: base_link is REP-103 (x forward, z up), base is
+  physical_parameters.yaml. Geometry is visual only (the simulator disables contacts):
+  cylinders in the UR5e's proportions, one housing around each joint axis (blue, as
+  UR's joint caps) and the two tubes, which meet so the arm reads as one piece in
+  MuJoCo's renders, the viewer, RViz and Foxglove alike. Frames: base_link is REP-103 (x forward, z up), base is
   the UR controller's Base (base_link turned pi about z), tool0 has z out of the flange.
 -->
 <robot name="ur5e">
   <mujoco>
-    <compiler fusestatic="false" discardvisual="true" balanceinertia="false" autolimits="true"/>
+    <compiler fusestatic="false" discardvisual="false" balanceinertia="false" autolimits="true"/>
   </mujoco>
+
+  <material name="ur_grey"><color rgba="0.78 0.79 0.80 1"/></material>
+  <material name="ur_blue"><color rgba="0.47 0.64 0.80 1"/></material>
+  <material name="ur_dark"><color rgba="0.25 0.27 0.30 1"/></material>
 
   <link name="base_link"/>
   <link name="base_link_inertia">
@@ -24,10 +30,11 @@
       <mass value="4.0"/>
       <inertia ixx="0.00443333" ixy="0" ixz="0" iyy="0.00443333" iyz="0" izz="0.0072"/>
     </inertial>
-    <collision>
-      <origin xyz="0 0 0.045" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.075" length="0.09"/></geometry>
-    </collision>
+    <visual>
+      <origin xyz="0 0 0.05" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.075" length="0.1"/></geometry>
+      <material name="ur_dark"/>
+    </visual>
   </link>
   <link name="shoulder_link">
     <inertial>
@@ -35,10 +42,11 @@
       <mass value="3.761"/>
       <inertia ixx="0.0102675" ixy="0" ixz="0" iyy="0.0102675" iyz="0" izz="0.00666"/>
     </inertial>
-    <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.06" length="0.135"/></geometry>
-    </collision>
+    <visual>
+      <origin xyz="0 0 -0.015" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.15"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
   </link>
   <link name="upper_arm_link">
     <inertial>
@@ -46,10 +54,21 @@
       <mass value="8.058"/>
       <inertia ixx="0.133885835" ixy="0" ixz="0" iyy="0.133885835" iyz="0" izz="0.0151074"/>
     </inertial>
-    <collision>
+    <visual>
+      <origin xyz="0 0 0.085" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.23"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
+    <visual>
       <origin xyz="-0.2125 0 0.138" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.054" length="0.425"/></geometry>
-    </collision>
+      <geometry><cylinder radius="0.045" length="0.425"/></geometry>
+      <material name="ur_grey"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.425 0 0.12" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.055" length="0.14"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
   </link>
   <link name="forearm_link">
     <inertial>
@@ -57,10 +76,16 @@
       <mass value="2.846"/>
       <inertia ixx="0.0312093676" ixy="0" ixz="0" iyy="0.0312093676" iyz="0" izz="0.004095"/>
     </inertial>
-    <collision>
+    <visual>
+      <origin xyz="0 0 0.02" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.05" length="0.12"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
+    <visual>
       <origin xyz="-0.1961 0 0.007" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.04" length="0.3922"/></geometry>
-    </collision>
+      <geometry><cylinder radius="0.038" length="0.3922"/></geometry>
+      <material name="ur_grey"/>
+    </visual>
   </link>
   <link name="wrist_1_link">
     <inertial>
@@ -68,10 +93,11 @@
       <mass value="1.37"/>
       <inertia ixx="0.0025599" ixy="0" ixz="0" iyy="0.0025599" iyz="0" izz="0.0021942"/>
     </inertial>
-    <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.045" length="0.1"/></geometry>
-    </collision>
+    <visual>
+      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.045" length="0.21"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
   </link>
   <link name="wrist_2_link">
     <inertial>
@@ -79,10 +105,11 @@
       <mass value="1.3"/>
       <inertia ixx="0.0025599" ixy="0" ixz="0" iyy="0.0025599" iyz="0" izz="0.0021942"/>
     </inertial>
-    <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.045" length="0.1"/></geometry>
-    </collision>
+    <visual>
+      <origin xyz="0 0 -0.0272" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.045" length="0.145"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
   </link>
   <link name="wrist_3_link">
     <inertial>
@@ -90,10 +117,16 @@
       <mass value="0.365"/>
       <inertia ixx="9.8904140e-05" ixy="0" ixz="0" iyy="9.8904140e-05" iyz="0" izz="1.3211719e-04"/>
     </inertial>
-    <collision>
-      <origin xyz="0 0 -0.02" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.045" length="0.04"/></geometry>
-    </collision>
+    <visual>
+      <origin xyz="0 0 -0.0521" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.045" length="0.095"/></geometry>
+      <material name="ur_blue"/>
+    </visual>
+    <visual>
+      <origin xyz="0 0 -0.005" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.032" length="0.01"/></geometry>
+      <material name="ur_dark"/>
+    </visual>
   </link>
   <link name="flange"/>
   <link name="tool0"/>
