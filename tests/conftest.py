@@ -134,3 +134,18 @@ def small_trainer():
                        ScheduleEpsilon(cfg.curriculum), run_dir)
 
     return build
+
+
+@pytest.fixture
+def ros_context(ros_domain: int) -> Iterator[object]:
+    """An initialised rclpy Context of its own on the test's isolated domain, shut down after
+    (nodes made on it are destroyed with it)."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        rclpy.try_shutdown(context=context)

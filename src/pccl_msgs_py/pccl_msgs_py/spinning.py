@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 import rclpy
 from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
@@ -25,9 +26,13 @@ def make_executor(*nodes: Node, context: Context | None = None) -> EventsExecuto
 
 def spin_until_shutdown(executor: EventsExecutor, context: Context | None = None,
                         poll_s: float = 0.1) -> None:
-    """Spin until the context shuts down (rclpy's SIGINT/SIGTERM handlers do that)."""
+    """Spin until the context shuts down (rclpy's SIGINT/SIGTERM handlers do that), then
+    return: a shutdown during a spin (``ExternalShutdownException``) ends it the same way."""
     while rclpy.ok(context=context):
-        executor.spin_once(timeout_sec=poll_s)
+        try:
+            executor.spin_once(timeout_sec=poll_s)
+        except ExternalShutdownException:
+            return
 
 
 def spin_until(executor: EventsExecutor, done: Callable[[], bool], timeout_s: float,
@@ -53,8 +58,6 @@ def run_node(name: str, ros_args: list[str], make_node: Callable[[], Node],
     one of ``startup_errors`` (an invalid parameter, a missing peer), else 0.
     """
     import sys
-
-    from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=[name, *ros_args])
     node = None
