@@ -63,6 +63,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.research.run_stats",
     "pccl_agent.research.recipes",
     "pccl_agent.research.run_records",
+    "pccl_agent.research.dls_baseline",
     "pccl_agent.training.machine",
     "pccl_agent.transports.affinity",
     "pccl_agent.transports.inprocess",  # the door to the simulator: MuJoCo loads on first use
