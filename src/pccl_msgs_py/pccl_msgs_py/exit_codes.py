@@ -42,7 +42,8 @@ EXIT_UNAVAILABLE: Final[int] = 3
 """Something the command needs outside itself did not answer or is missing.
 
 Commands: train and serve (the arm or the curriculum went silent or never appeared),
-render (no OpenGL context could be made).
+render (no OpenGL context could be made), experiments and experiments tune (no Ray cluster
+answers at --address).
 """
 
 EXIT_NODE_DIED: Final[int] = 4

@@ -21,6 +21,10 @@ that is also a cell here) is copied, with its provenance, instead of retrained.
 Shortened runs (``--epochs`` below the paper's 3000) scale the curriculum's decay length
 with them (dense 1000 -> epochs/3, sparse 2500 -> 5 epochs/6), so the schedule keeps its
 shape; the report labels such runs.
+
+``--backend ray`` runs every run as a Ray task, on a local Ray or on the cluster at
+``--address`` (docs/cluster.md); the run folders, records and report are those of the local
+backend. ``experiments tune --space FILE`` searches a recipe with Ray Tune (``tune --help``).
 """
 
 from __future__ import annotations
@@ -42,11 +46,12 @@ from pccl_agent.research.grids import (
 from pccl_agent.research.recipes import ABLATIONS, RECIPES, RETIRED_ROWS
 from pccl_agent.research.report import write_report
 from pccl_agent.research.run_records import DEFAULT_RECORDS
-from pccl_agent.research.scheduler import run_grid
+from pccl_agent.research.scheduler import RETRIES, GridBackend, run_grid
 from pccl_msgs_py.exit_codes import (
     EXIT_FAILED,
     EXIT_INTERRUPTED,
     EXIT_OK,
+    EXIT_UNAVAILABLE,
     EXIT_USAGE,
     sigterm_as_interrupt,
 )
@@ -64,9 +69,11 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Examples:\n  experiments --quick\n  experiments --seeds 10    # the full grid\n"
                "  experiments --recipe precise --seeds 3   # the grid on the best recipe\n"
                "  experiments --grid ablations --epochs 600 --seeds 1\n"
+               "  experiments --backend ray --address HEAD:6379 --seeds 10   # on a cluster\n"
+               "  experiments tune --space docs/search-spaces/ddpg-lr.yaml  # a recipe search\n"
                "Run it again to continue: finished runs are skipped, unfinished ones resumed."
-               "\nExit codes: 0 every run finished, 1 one failed, 2 bad arguments, 130 stopped "
-               "by SIGINT/SIGTERM (docs/exit-codes.md).")
+               "\nExit codes: 0 every run finished, 1 one failed, 2 bad arguments, 3 no Ray "
+               "cluster at --address, 130 stopped by SIGINT/SIGTERM (docs/exit-codes.md).")
     p.add_argument("--grid", choices=("paper", "ablations"), default="paper",
                    help="the paper's reward x method grid, or the ablation rows (options "
                         "beyond the paper, one changed config per row; see --list)")
@@ -97,7 +104,70 @@ def build_parser() -> argparse.ArgumentParser:
                         "%(default)s)")
     p.add_argument("--report", default="docs/results", metavar="DIR",
                    help="write the report here when done ('' for none)")
+    p.add_argument("--retries", type=int, default=RETRIES,
+                   help="attempts again for a run whose process or Ray worker died, each "
+                        "resuming from its checkpoint (default %(default)s)")
+    add_ray_arguments(p)
     return p
+
+
+def add_ray_arguments(p: argparse.ArgumentParser, backend: bool = True) -> None:
+    """The options that place runs on Ray, shared by the grid and ``tune``."""
+    ray = p.add_argument_group("Ray (docs/cluster.md)")
+    if backend:
+        ray.add_argument("--backend", choices=("local", "ray"), default="local",
+                         help="local: processes on this machine; ray: every run a Ray task "
+                              "(default %(default)s)")
+    ray.add_argument("--address", metavar="HOST:PORT", default=None,
+                     help="the Ray cluster's head (what `ray start --head` prints); without "
+                          "it a local Ray is started with --jobs CPUs")
+    ray.add_argument("--cpus-per-run", type=float, default=1.0, metavar="N",
+                     help="CPUs each Ray task reserves (default %(default)s)")
+    ray.add_argument("--runtime-env", metavar="FILE.yaml", default=None,
+                     help="a Ray runtime environment for the workers (pip packages, "
+                          "env_vars, working_dir), when they lack the project's venv")
+    if backend:
+        ray.add_argument("--shared-root", metavar="PATH", default=None,
+                         help="the workers see --root at PATH on a disk they share with "
+                              "this machine: runs are written there, nothing is copied "
+                              "(default: each run folder is shipped back here)")
+
+
+def ray_options(args: argparse.Namespace, prog: str) -> tuple[dict | None, str | None]:
+    """The runtime environment file read and ``--address`` checked, or (None, message)."""
+    from pccl_agent.config import ConfigError, load_yaml
+
+    if args.cpus_per_run <= 0:
+        return None, f"{prog}: --cpus-per-run must be > 0, got {args.cpus_per_run:g}"
+    try:
+        if args.address is not None:
+            from pccl_agent.research.ray_backend import parse_address
+
+            parse_address(args.address)
+        env = dict(load_yaml(args.runtime_env)) if args.runtime_env else {}
+    except (ValueError, ConfigError) as exc:
+        return None, f"{prog}: {exc}"
+    return env, None
+
+
+def _ray_backend(args: argparse.Namespace, root: Path, grid_name: str
+                 ) -> tuple[GridBackend | None, int]:
+    """Join or start Ray as the arguments say; the backend, or None and the exit status."""
+    env, error = ray_options(args, "experiments")
+    if error is None and args.shared_root is not None and not Path(args.shared_root).is_absolute():
+        error = f"experiments: --shared-root must be an absolute path, got '{args.shared_root}'"
+    if error is not None:
+        print(error, file=sys.stderr)
+        return None, EXIT_USAGE
+    from pccl_agent.research.ray_backend import ClusterError, RayBackend, connect
+
+    try:
+        print(f"experiments: on {connect(args.address, args.jobs, env or None)}", flush=True)
+    except ClusterError as exc:
+        print(f"experiments: {exc}", file=sys.stderr)
+        return None, EXIT_UNAVAILABLE
+    shared = Path(args.shared_root) if args.shared_root else None
+    return RayBackend(root / grid_name, args.cpus_per_run, shared), EXIT_OK
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -111,6 +181,11 @@ def main(argv: list[str] | None = None) -> int:
         130 when stopped by SIGINT or SIGTERM (the running jobs are ended; run it again to
         continue).
     """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["tune"]:
+        from pccl_agent.research.tune import main as tune_main
+
+        return tune_main(argv[1:])
     try:
         with sigterm_as_interrupt():
             return _run(argv)
@@ -143,7 +218,8 @@ def _run(argv: list[str] | None) -> int:
     epochs = pick(args.epochs, 150 if args.quick else full_epochs)
     eval_every = pick(args.eval_every, max(10, epochs // 30))
     for name, value in (("--seeds", seeds), ("--epochs", epochs), ("--eval-every", eval_every),
-                        ("--jobs", args.jobs), ("--eval-episodes", args.eval_episodes)):
+                        ("--jobs", args.jobs), ("--eval-episodes", args.eval_episodes),
+                        ("--retries + 1", args.retries + 1)):
         if value < 1:
             print(f"experiments: {name} must be >= 1, got {value}", file=sys.stderr)
             return EXIT_USAGE
@@ -154,10 +230,19 @@ def _run(argv: list[str] | None) -> int:
     except ValueError as exc:
         print(f"experiments: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    if args.backend == "local" and (args.address or args.shared_root):
+        print("experiments: --address and --shared-root are for --backend ray",
+              file=sys.stderr)
+        return EXIT_USAGE
     root = Path(args.root)
     records = Path(args.records) if args.records else None
+    backend = None
+    if args.backend == "ray":
+        backend, status = _ray_backend(args, root, grid.name)
+        if backend is None:
+            return status
     failures = run_grid(grid, root, args.jobs, args.eval_episodes, reuse=not args.no_reuse,
-                        records=records)
+                        records=records, backend=backend, retries=args.retries)
     for failure in failures:
         print(f"experiments: FAILED {failure}", file=sys.stderr)
     if args.report:

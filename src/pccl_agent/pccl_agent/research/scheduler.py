@@ -4,6 +4,11 @@ Every run is a chain of processes (``train``, then its two final evaluations), `
 at a time with one core each. A finished run is skipped, one with a checkpoint resumed, one
 that another grid already trained identically copied, and one missing here whose committed
 record exists restored, so the same command continues an interrupted grid to the same result.
+
+Where the processes run is a backend's business (``GridBackend``): ``LocalBackend`` starts
+them on this machine; ``ray_backend.RayBackend`` runs each run as a task on a Ray cluster. The
+rules above, the retry of a run whose process died (a signal, a lost worker) and the records
+stay here, the same for both.
 """
 
 from __future__ import annotations
@@ -14,8 +19,10 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
+from typing import Protocol, TextIO
 
 import yaml
 
@@ -111,14 +118,21 @@ def commands_for(spec: RunSpec, run_dir: Path, eval_episodes: int = EVAL_EPISODE
 class _Job:
     """The remaining commands of one run, executed one after another in the background."""
 
-    def __init__(self, spec: RunSpec, run_dir: Path, eval_episodes: int) -> None:
-        """Queue what ``run_dir`` still lacks of ``spec``'s commands; nothing starts yet."""
+    def __init__(self, spec: RunSpec, run_dir: Path, eval_episodes: int,
+                 preexec_fn: Callable[[], None] | None = None) -> None:
+        """Queue what ``run_dir`` still lacks of ``spec``'s commands; nothing starts yet.
+        ``preexec_fn`` runs in each child before it executes (a Ray worker ties its
+        children's lives to its own with it)."""
         self.spec, self.run_dir = spec, run_dir
         self.pending = commands_for(spec, run_dir, eval_episodes)
         self.proc: subprocess.Popen | None = None
         self.failed: str | None = None
+        self.lost = False
+        """A command was killed by a signal (the OOM killer, a kill): not the run's own
+        failure, so ``run_grid`` tries it again from its checkpoint."""
         self.log: TextIO | None = None
         self.started = time.monotonic()
+        self._preexec_fn = preexec_fn
 
     def advance(self) -> bool:
         """Start the next command if the current one ended; False once nothing is left."""
@@ -127,7 +141,10 @@ class _Job:
             if code is None:
                 return True
             if code != 0:
-                self.failed = f"{' '.join(self.proc.args[2:4])} exited with code {code}"
+                what = " ".join(self.proc.args[2:4])
+                self.lost = code < 0
+                self.failed = f"{what} was killed by signal {-code}" if self.lost else \
+                    f"{what} exited with code {code}"
                 self.pending.clear()
             self.proc = None
         if not self.pending:
@@ -149,7 +166,7 @@ class _Job:
         self.log.flush()
         env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
         self.proc = subprocess.Popen(command, stdout=self.log, stderr=subprocess.STDOUT,
-                                     env=env)
+                                     env=env, preexec_fn=self._preexec_fn)
         return True
 
     def stop(self) -> None:
@@ -210,14 +227,126 @@ def drop_resume_replay(run_dir: Path) -> None:
         shutil.rmtree(run_dir / "replay", ignore_errors=True)
 
 
+@dataclass
+class RunOutcome:
+    """How one attempt at a run ended, as a backend tells ``run_grid``."""
+
+    spec: RunSpec
+    failed: str | None = None
+    """Why the attempt failed; None when the run completed."""
+    lost: bool = False
+    """The process running it died (a signal, a dead Ray worker or node) rather than the run
+    failing by itself: worth another attempt, which resumes from its last checkpoint."""
+    seconds: float = 0.0
+    """Wall time of this attempt on the machine that ran it."""
+    where: str = ""
+    """The machine that ran it when that is not this one (a Ray node's address)."""
+
+
+class GridBackend(Protocol):
+    """Where ``run_grid`` runs the runs: this machine's processes, or a Ray cluster's tasks.
+    A backend only runs what ``commands_for`` says a run folder still lacks and puts the
+    folder at ``run_dir`` on this machine when an attempt ends; what to run, retry, record
+    and report is ``run_grid``'s, so both backends give the same folders."""
+
+    def describe(self) -> str:
+        """How the runs are placed, for the grid's first line ('2 at a time')."""
+        ...
+
+    def has_room(self) -> bool:
+        """Whether another run may start now."""
+        ...
+
+    def busy(self) -> bool:
+        """Whether an attempt is still running."""
+        ...
+
+    def submit(self, spec: RunSpec, run_dir: Path, eval_episodes: int) -> None:
+        """Start an attempt at what ``run_dir`` still lacks of ``spec``'s commands."""
+        ...
+
+    def poll(self) -> list[RunOutcome]:
+        """The attempts that ended since the last call; waits up to about half a second."""
+        ...
+
+    def stop(self) -> None:
+        """End every attempt still running (their folders keep their checkpoints)."""
+        ...
+
+
+class LocalBackend:
+    """The runs as processes on this machine, ``jobs`` at a time with one core each."""
+
+    def __init__(self, jobs: int) -> None:
+        """Up to ``jobs`` runs at once."""
+        self.jobs = jobs
+        self.running: list[_Job] = []
+
+    def describe(self) -> str:
+        """'N at a time'."""
+        return f"{self.jobs} at a time"
+
+    def has_room(self) -> bool:
+        """Fewer than ``jobs`` runs going."""
+        return len(self.running) < self.jobs
+
+    def busy(self) -> bool:
+        """Whether a run is going."""
+        return bool(self.running)
+
+    def submit(self, spec: RunSpec, run_dir: Path, eval_episodes: int) -> None:
+        """Start the run's first remaining command in the background."""
+        job = _Job(spec, run_dir, eval_episodes)
+        job.advance()
+        self.running.append(job)
+
+    def poll(self) -> list[RunOutcome]:
+        """Advance every run to its next command; those with none left have ended."""
+        ended = []
+        for job in list(self.running):
+            if not job.advance():
+                self.running.remove(job)
+                ended.append(RunOutcome(job.spec, job.failed, job.lost,
+                                        time.monotonic() - job.started))
+        if not ended:
+            time.sleep(0.5)
+        return ended
+
+    def stop(self) -> None:
+        """End each running command (``_Job.stop``)."""
+        for job in self.running:
+            job.stop()
+        self.running.clear()
+
+
+RETRIES = 2
+"""Attempts after the first for a run whose process died (``RunOutcome.lost``): each resumes
+from the run's last checkpoint, so a retry costs at most ``checkpoint_every`` epochs."""
+
+
+def note_retries(run_dir: Path, retries: list[dict]) -> None:
+    """Add this grid's retries of a run to its provenance (``retries``: each lost attempt's
+    reason and machine), so its records and report say that it was not one attempt."""
+    provenance_path = run_dir / "provenance.json"
+    if not retries or not provenance_path.exists():
+        return
+    provenance = json.loads(provenance_path.read_text())
+    provenance["retries"] = [*provenance.get("retries", []), *retries]
+    provenance_path.write_text(json.dumps(provenance, indent=2))
+
+
 def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISODES,
-             reuse: bool = True, records: Path | None = None) -> list[str]:
+             reuse: bool = True, records: Path | None = None,
+             backend: GridBackend | None = None, retries: int = RETRIES) -> list[str]:
     """Run every unfinished spec, ``jobs`` at a time; return the failures' descriptions.
     With ``records``, specs not begun are first restored from their records
     (``restore_grid_records``) and every run that completes is recorded there. With
     ``reuse``, a spec not begun whose identical run is complete in another grid
-    (``find_identical_run``) gets a copy of it instead of a retraining."""
+    (``find_identical_run``) gets a copy of it instead of a retraining. ``backend`` says
+    where the runs run (default ``LocalBackend(jobs)``); a run whose process died is tried
+    again up to ``retries`` times, each retry printed and noted in its provenance."""
     out = root / grid.name
+    backend = backend if backend is not None else LocalBackend(jobs)
     if records is not None:
         restore_grid_records(grid, root, records, eval_episodes)
         written, policies = record_all(root, records)  # runs recorded before this code
@@ -236,36 +365,49 @@ def run_grid(grid: Grid, root: Path, jobs: int, eval_episodes: int = EVAL_EPISOD
                 print(f"  reuse {source} as {grid.name}/{spec.name}{recorded}", flush=True)
     todo = [s for s in grid.specs if not is_complete(out / s.name)]
     print(f"experiments: {grid.name}: {len(grid.specs)} runs, {len(grid.specs) - len(todo)} "
-          f"already complete, {jobs} at a time, under {out}", flush=True)
-    running: list[_Job] = []
+          f"already complete, {backend.describe()}, under {out}", flush=True)
+    lost: dict[str, list[dict]] = {}
     failures: list[str] = []
     t0 = time.monotonic()
     try:
-        while todo or running:
-            while todo and len(running) < jobs:
+        while todo or backend.busy():
+            while todo and backend.has_room():
                 spec = todo.pop(0)
-                job = _Job(spec, out / spec.name, eval_episodes)
-                print(f"  start {spec.name}", flush=True)
-                if job.advance():
-                    running.append(job)
-            for job in list(running):
-                if not job.advance():
-                    running.remove(job)
-                    status = f"FAILED ({job.failed})" if job.failed else "done"
-                    recorded = ""
-                    if job.failed:
-                        failures.append(f"{job.spec.name}: {job.failed}")
-                    else:
-                        drop_resume_replay(job.run_dir)
-                    if not job.failed and records is not None and is_complete(job.run_dir):
-                        recorded = ", " + record_run(job.run_dir,
-                                                     records / grid.name / job.spec.name)
-                    now = time.monotonic()
-                    print(f"  {status} {job.spec.name} ({now - job.started:.0f} s for this "
-                          f"run, {now - t0:.0f} s since the grid started){recorded}",
-                          flush=True)
-            time.sleep(0.5)
+                print(f"  {'retry' if lost.get(spec.name) else 'start'} {spec.name}",
+                      flush=True)
+                backend.submit(spec, out / spec.name, eval_episodes)
+            for outcome in backend.poll():
+                spec, run_dir = outcome.spec, out / outcome.spec.name
+                where = f" on {outcome.where}" if outcome.where else ""
+                attempts = lost.setdefault(spec.name, [])
+                if outcome.lost:
+                    attempts.append({"attempt": len(attempts) + 1, "reason": outcome.failed,
+                                     "where": outcome.where, "seconds": round(outcome.seconds,
+                                                                              1)})
+                    if len(attempts) <= retries:
+                        print(f"  LOST {spec.name}{where} ({outcome.failed}); retry "
+                              f"{len(attempts)} of {retries} resumes it from its last "
+                              "checkpoint", flush=True)
+                        todo.insert(0, spec)
+                        continue
+                note_retries(run_dir, attempts)
+                status = f"FAILED ({outcome.failed})" if outcome.failed else "done"
+                recorded = ""
+                if outcome.failed:
+                    tries = f" after {len(attempts)} attempts" if outcome.lost else ""
+                    failures.append(f"{spec.name}: {outcome.failed}{tries}")
+                else:
+                    drop_resume_replay(run_dir)
+                if not outcome.failed and records is not None and is_complete(run_dir):
+                    recorded = ", " + record_run(run_dir, records / grid.name / spec.name)
+                retried = f", after {len(attempts)} lost attempt(s)" if attempts else ""
+                print(f"  {status} {spec.name}{where} ({outcome.seconds:.0f} s for this "
+                      f"attempt, {time.monotonic() - t0:.0f} s since the grid started"
+                      f"{retried}){recorded}", flush=True)
     finally:
-        for job in running:
-            job.stop()
+        backend.stop()
+    retried = {name: len(a) for name, a in lost.items() if a}
+    if retried:
+        print(f"experiments: {grid.name}: retried " + ", ".join(
+            f"{name} ({n}x)" for name, n in retried.items()), flush=True)
     return failures
