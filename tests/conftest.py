@@ -149,3 +149,28 @@ def ros_context(ros_domain: int) -> Iterator[object]:
         yield context
     finally:
         rclpy.try_shutdown(context=context)
+
+
+@pytest.fixture(scope="session")
+def untrained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run folder as training leaves it (``config.yaml`` + ``checkpoint.pt``, epoch 3,
+    env_steps 42) holding an untrained agent with small (16, 16) networks: a real policy to
+    load, act with and export, built in ~1 s instead of trained. Copy it before changing it."""
+    import yaml
+
+    from pccl_agent.algos.factory import make_agent
+    from pccl_agent.config import ExperimentConfig
+    from pccl_agent.task.reach import ReachTask
+    from pccl_agent.training.checkpoint import save_checkpoint
+
+    run = tmp_path_factory.mktemp("untrained") / "run"
+    run.mkdir()
+    cfg = ExperimentConfig()
+    cfg.ddpg.hidden = (16, 16)
+    cfg.validate()
+    task = ReachTask(cfg.task)
+    agent = make_agent(task.obs_dim, task.act_dim, cfg.ddpg, seed=5)
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict()))
+    save_checkpoint(run / "checkpoint.pt", {"epoch": 3, "env_steps": 42,
+                                            "agent": agent.state_dict()})
+    return run
