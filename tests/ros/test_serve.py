@@ -9,7 +9,7 @@ command the serve node sends and every state the arm reports. Every wait is boun
 the reaches use a tiny epsilon: each runs its full step budget (timing is deterministic)
 and the checks are on steps, errors and their agreement with the sim's FK.
 
-The reacher is also checked without ROS, on the in-process simulator.
+The reacher itself is checked without ROS in tests/unit/test_reacher.py.
 """
 
 from __future__ import annotations
@@ -28,10 +28,9 @@ import numpy as np
 import pytest
 
 from pccl_agent.apps import serve, train
-from pccl_agent.serving.reacher import BUDGET_EXHAUSTED, PREEMPTED, REACHED, Reacher
+from pccl_agent.serving.reacher import BUDGET_EXHAUSTED, PREEMPTED, REACHED
 from pccl_agent.task.goals import Goal, GoalSampler
 from pccl_agent.training.policy import TrainedPolicy, load_policy
-from pccl_agent.training.rollout import run_episode
 from pccl_msgs_py.contract import PAPER_INITIAL_POSE
 from pccl_sim_bridge.kinematics import UR5eKinematics
 
@@ -75,70 +74,6 @@ def far_goals(n: int, seed: int) -> list[Goal]:
         if np.linalg.norm(goal.position - start) > 0.3:
             goals.append(goal)
     return goals
-
-
-# -- the reacher, in process ----------------------------------------------------------------
-@pytest.fixture
-def inproc_arm():
-    from pccl_sim_bridge.inproc_arm import InProcessArm
-    from pccl_sim_bridge.simulator import SimConfig
-
-    arm = InProcessArm(SimConfig(mode="kinematic"), KIN)
-    arm.reset()
-    yield arm
-    arm.close()
-
-
-def test_reacher_with_reset_is_an_evaluation_episode(policy: TrainedPolicy,
-                                                     inproc_arm) -> None:
-    """Same loop as training and evaluation: from the reset pose it gives run_episode's
-    steps and errors exactly."""
-    reacher = Reacher(policy, inproc_arm, reset_each_goal=True)
-    for goal in far_goals(3, seed=3):
-        desired7 = np.concatenate([goal.position, goal.quat_xyzw])
-        ours = reacher.reach(desired7, 0.05)
-        ref = run_episode(policy.task, policy.agent, inproc_arm, goal, 0.05, explore=False,
-                          rng=None, collect=False)
-        assert (ours.success, ours.steps) == (ref.success, ref.steps)
-        assert ours.position_error == ref.final_pos_err
-        assert ours.orientation_error == ref.final_orient_err
-        assert ours.outcome == (REACHED if ref.success else BUDGET_EXHAUSTED)
-        assert ours.steps == policy.config.task.max_steps or ours.success
-
-
-def test_reacher_starts_where_the_arm_is(policy: TrainedPolicy, inproc_arm) -> None:
-    reacher = Reacher(policy, inproc_arm, max_steps=7)
-    g1, g2 = far_goals(2, seed=4)
-    first = reacher.reach(np.concatenate([g1.position, g1.quat_xyzw]), 1e-4)
-    assert first.outcome == BUDGET_EXHAUSTED and first.steps == 7 and not first.success
-    assert not np.allclose(first.final_state.joint_positions, PAPER_INITIAL_POSE)
-    here = reacher.current_state()  # a zero increment: nothing moves
-    np.testing.assert_array_equal(here.joint_positions, first.final_state.joint_positions)
-    seen: list[np.ndarray] = []
-    original_step = inproc_arm.step
-
-    def recording_step(increment: np.ndarray):
-        seen.append(np.array(increment))
-        return original_step(increment)
-
-    inproc_arm.step = recording_step
-    stops = iter([False, False, False, True])  # asked before the first step, then after each
-    second = reacher.reach(np.concatenate([g2.position, g2.quat_xyzw]), 1e-4,
-                           should_stop=lambda: next(stops))
-    assert second.outcome == PREEMPTED and second.steps == 3 and not second.success
-    assert len(seen) == 4 and not np.any(seen[0])  # the state query, then three steps
-    # Errors are those of the final state.
-    d_pos, d_orient = policy.task.distances(policy.task.pose7(second.final_state),
-                                            np.concatenate([g2.position, g2.quat_xyzw]))
-    assert (second.position_error, second.orientation_error) == (float(d_pos), float(d_orient))
-    # A goal the arm is already at succeeds without a step.
-    at = second.final_state
-    seen.clear()
-    done = reacher.reach(np.concatenate([at.ee_position, at.ee_quat_xyzw]), 1e-9)
-    assert (done.outcome, done.success, done.steps) == (REACHED, True, 0)
-    assert done.position_error == 0.0 and len(seen) == 1
-    with pytest.raises(ValueError, match="max_steps"):
-        reacher.reach(np.concatenate([at.ee_position, at.ee_quat_xyzw]), 0.05, max_steps=0)
 
 
 # -- arguments ------------------------------------------------------------------------------
