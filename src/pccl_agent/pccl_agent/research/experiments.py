@@ -43,6 +43,7 @@ from pccl_agent.research.grids import (
     ablation_grid,
     paper_grid,
 )
+from pccl_agent.research.ray_options import add_ray_arguments, ray_options
 from pccl_agent.research.recipes import ABLATIONS, RECIPES, RETIRED_ROWS
 from pccl_agent.research.report import write_report
 from pccl_agent.research.run_records import DEFAULT_RECORDS
@@ -109,45 +110,6 @@ def build_parser() -> argparse.ArgumentParser:
                         "resuming from its checkpoint (default %(default)s)")
     add_ray_arguments(p)
     return p
-
-
-def add_ray_arguments(p: argparse.ArgumentParser, backend: bool = True) -> None:
-    """The options that place runs on Ray, shared by the grid and ``tune``."""
-    ray = p.add_argument_group("Ray (docs/cluster.md)")
-    if backend:
-        ray.add_argument("--backend", choices=("local", "ray"), default="local",
-                         help="local: processes on this machine; ray: every run a Ray task "
-                              "(default %(default)s)")
-    ray.add_argument("--address", metavar="HOST:PORT", default=None,
-                     help="the Ray cluster's head (what `ray start --head` prints); without "
-                          "it a local Ray is started with --jobs CPUs")
-    ray.add_argument("--cpus-per-run", type=float, default=1.0, metavar="N",
-                     help="CPUs each Ray task reserves (default %(default)s)")
-    ray.add_argument("--runtime-env", metavar="FILE.yaml", default=None,
-                     help="a Ray runtime environment for the workers (pip packages, "
-                          "env_vars, working_dir), when they lack the project's venv")
-    if backend:
-        ray.add_argument("--shared-root", metavar="PATH", default=None,
-                         help="the workers see --root at PATH on a disk they share with "
-                              "this machine: runs are written there, nothing is copied "
-                              "(default: each run folder is shipped back here)")
-
-
-def ray_options(args: argparse.Namespace, prog: str) -> tuple[dict | None, str | None]:
-    """The runtime environment file read and ``--address`` checked, or (None, message)."""
-    from pccl_agent.config import ConfigError, load_yaml
-
-    if args.cpus_per_run <= 0:
-        return None, f"{prog}: --cpus-per-run must be > 0, got {args.cpus_per_run:g}"
-    try:
-        if args.address is not None:
-            from pccl_agent.research.ray_backend import parse_address
-
-            parse_address(args.address)
-        env = dict(load_yaml(args.runtime_env)) if args.runtime_env else {}
-    except (ValueError, ConfigError) as exc:
-        return None, f"{prog}: {exc}"
-    return env, None
 
 
 def _ray_backend(args: argparse.Namespace, root: Path, grid_name: str

@@ -50,19 +50,6 @@ class ClusterError(RuntimeError):
     """No Ray cluster could be reached or started; the message says which and why."""
 
 
-def parse_address(address: str) -> str:
-    """``address`` checked: 'HOST:PORT' (a cluster's head, as ``ray start --head`` prints
-    it), 'ray://HOST:PORT' (Ray Client) or 'auto'; ValueError with a one-line reason."""
-    if address == "auto":
-        return address
-    rest = address.removeprefix("ray://")
-    host, sep, port = rest.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"--address must be HOST:PORT (the head's address that `ray start "
-                         f"--head --port PORT` prints), got '{address}'")
-    return address
-
-
 def connect(address: str | None, num_cpus: int, runtime_env: dict[str, Any] | None = None,
             probe_s: float = 5.0) -> str:
     """Join the cluster at ``address``, or start a local Ray with ``num_cpus`` CPUs; return

@@ -35,6 +35,7 @@ from pccl_agent.research.run_stats import (
     current_recipe,
     load_runs,
 )
+from pccl_agent.research.search_report import searches_section
 from pccl_agent.research.statistics import (
     cells_em,
     empty_replay_runs,
@@ -450,6 +451,7 @@ def write_report(root: Path, out: Path, records: Path | None = None) -> Path:
     if headlines:
         lines += ["## In short", "", *headlines, "", prose.paragraph("in_short"), ""]
     lines += sections
+    lines += searches_section(out)  # experiments tune's trials tables
     # fig1.png first, then the others (e.g. fig1-precise.png) by name.
     figures = sorted(out.glob("fig1*.png"), key=lambda f: (f.name != "fig1.png", f.name))
     if figures:
