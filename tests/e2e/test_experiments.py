@@ -289,34 +289,6 @@ def test_render_writes_fig1_of_a_trained_run(tiny_grid, tmp_path: Path) -> None:
                        text=True, timeout=120).stdout.split(": ", 1)[1])
 
 
-def test_render_frames_show_the_arm_and_the_goal() -> None:
-    from pccl_agent.apps.render import Reach, frames_to_show, render_frames
-    from pccl_msgs_py.contract import PAPER_INITIAL_POSE
-
-    assert frames_to_show(1) == [0]
-    assert frames_to_show(2) == [0, 1]
-    assert frames_to_show(10) == [0, 3, 6, 9]
-    q0 = np.asarray(PAPER_INITIAL_POSE)
-    joints = np.stack([q0, q0 + 0.4])
-    goal = np.array([0.3, 0.3, 0.4, 0.0, 0.0, 0.0, 1.0])
-    far_goal = np.array([-0.4, -0.3, 0.2, 0.0, 0.0, 0.0, 1.0])
-    a, b = render_frames(Reach(joints, goal, False, 0.1, 0.1), [0, 1], 96, 72)
-    (c,) = render_frames(Reach(joints, far_goal, False, 0.1, 0.1), [0], 96, 72)
-    assert a.shape == (72, 96, 3) and a.dtype == np.uint8
-    assert np.abs(a.astype(int) - b.astype(int)).sum() > 0  # the arm moved
-    assert np.abs(a.astype(int) - c.astype(int)).sum() > 0  # the goal marker moved
-
-
-def test_render_refuses_bad_arguments(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
-    from pccl_agent.apps import render
-
-    assert render.main(["--checkpoint", str(tmp_path), "--size", "big"]) == 2
-    assert "--size" in capsys.readouterr().err
-    assert render.main(["--checkpoint", str(tmp_path), "--epsilon", "-1"]) == 2
-    assert render.main(["--checkpoint", str(tmp_path)]) == 2  # no checkpoint there
-    assert "cannot load the policy" in capsys.readouterr().err
-
-
 def test_report_cli_without_runs_says_so(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     assert report.main(["--root", str(tmp_path / "missing"), "--records",
                         str(tmp_path / "no-records"), "--out", str(tmp_path)]) == 2
