@@ -232,4 +232,7 @@ def recipe_sets(recipe: str, reward: str) -> tuple[str, ...]:
         return ()
     if recipe not in RECIPE_ROWS:
         raise ValueError(f"unknown recipe '{recipe}'; known: {list(RECIPES)}")
+    if reward not in RECIPE_ROWS[recipe]:
+        raise ValueError(f"recipe '{recipe}' has no row for reward '{reward}'; it has "
+                         f"{list(RECIPE_ROWS[recipe])}")
     return ABLATIONS[RECIPE_ROWS[recipe][reward]][2]
