@@ -33,5 +33,6 @@ setup(
     entry_points={"console_scripts": [
         "sim_node = pccl_sim_bridge.sim_node:main",
         "ur_bridge_node = pccl_sim_bridge.ur_bridge_node:main",
+        "viewer = pccl_sim_bridge.viewer.app:main",
     ]},
 )

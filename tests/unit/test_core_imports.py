@@ -92,6 +92,12 @@ MUJOCO_FREE_MODULES = (
     "pccl_sim_bridge.analytic_ik",
     "pccl_sim_bridge.jacobian",
     "pccl_agent.training.batch_rollout",
+    "pccl_agent.training.recording",
+    "pccl_msgs_py.bags",
+    "pccl_sim_bridge.viewer",
+    "pccl_sim_bridge.viewer.scene",
+    "pccl_sim_bridge.viewer.display",
+    "pccl_sim_bridge.viewer.playback",
 )
 """Import without MuJoCo (and without ROS): kinematics, goals, schedules and the learner."""
 
@@ -117,6 +123,7 @@ ROS_ADAPTERS = (
     "pccl_curriculum.curriculum_node",
     "pccl_agent.transports.ros",
     "pccl_agent.transports.lockstep",
+    "pccl_sim_bridge.viewer.node",
 )
 """Thin layers over rclpy: allowed (and expected) to import ROS."""
 
@@ -126,6 +133,7 @@ WIRING_MODULES = (
     "pccl_agent.training.session",
     "pccl_agent.apps.train",
     "pccl_agent.apps.serve",
+    "pccl_sim_bridge.viewer.app",
 )
 """Entry points that wire cores and adapters together: not checked here."""
 

@@ -81,6 +81,19 @@ class UR5eKinematics:
             positions[i], quats[i] = pose.position, pose.quat_xyzw
         return positions, quats
 
+    def frame_placements(self, q: np.ndarray, frames: tuple[str, ...]
+                         ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(position (3,), rotation (3, 3)) in ``base_link`` of each named URDF frame (a
+        link or a joint) at joint angles ``q`` (6,) rad: what a drawing of the arm needs."""
+        pin.framesForwardKinematics(self.model, self.data, validate_joint_vector(q))
+        out = []
+        for name in frames:
+            if not self.model.existFrame(name):
+                raise ValueError(f"URDF has no frame '{name}'")
+            placement = self.data.oMf[self.model.getFrameId(name)]
+            out.append((placement.translation.copy(), placement.rotation.copy()))
+        return out
+
     def frame_heights(self, q: np.ndarray) -> np.ndarray:
         """Heights (len(HEIGHT_CHECK_FRAMES),) m above base_link of the checked frames."""
         pin.framesForwardKinematics(self.model, self.data, validate_joint_vector(q))

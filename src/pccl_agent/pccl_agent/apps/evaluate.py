@@ -12,6 +12,10 @@ Goals come from the run's goal sampler config with the seed stream the trainer e
 on (seed + 1000003): with --seed equal to the run's seed, --episodes equal to its
 eval_goals, --epsilon its e_m, the run's arm mode and no joint noise, the success rate is
 the run's last eval_success.
+
+With --record-bag DIR every episode is also written to a rosbag2 MCAP recording (joint
+states, tool pose, goal, commands, epsilon and reach results, on the episode's own time: one
+control period a step) that ``ros2 bag``, Foxglove and ``viewer --bag`` open.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from typing import Any
 
 from pccl_agent.config import ARM_MODES
 from pccl_agent.training.checkpoint import CheckpointError
+from pccl_msgs_py.bags import BagError
 from pccl_msgs_py.exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, sigterm_as_interrupt
 
 DEFAULT_LADDER = (0.01, 0.02, 0.05, 0.10)
@@ -101,17 +106,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0,
                    help="goal seed (default 0); the run's seed gives the trainer's eval goals")
     p.add_argument("--json", metavar="OUT.json", help="also write the results as JSON")
+    p.add_argument("--record-bag", metavar="DIR",
+                   help="also record every episode as a rosbag2 MCAP folder DIR (new or "
+                        "empty); play it back with: viewer --bag DIR")
     return p
 
 
-def evaluate_policy(policy: Any, goals: list, arm: Any, epsilons: list[float]
-                    ) -> list[RungResult]:
-    """Greedy episodes of ``policy`` (a TrainedPolicy) on ``goals`` at each epsilon."""
+def evaluate_policy(policy: Any, goals: list, arm: Any, epsilons: list[float],
+                    recorder: Any = None) -> list[RungResult]:
+    """Greedy episodes of ``policy`` (a TrainedPolicy) on ``goals`` at each epsilon; each
+    episode also into ``recorder`` (a ``training.recording.EpisodeRecorder``) if given."""
     import numpy as np
 
     from pccl_agent.training.rollout import run_episode
 
     true_pose = getattr(arm, "true_tool_pose7", None)
+    if recorder is not None:
+        arm = recorder.wrap(arm)
     rungs = []
     for eps in epsilons:
         results = []
@@ -126,6 +137,8 @@ def evaluate_policy(policy: Any, goals: list, arm: Any, epsilons: list[float]
                                                                             desired7))
                 r.final_pos_err, r.final_orient_err = d_pos, d_orient
                 r.success = d_pos <= eps and d_orient <= eps
+            if recorder is not None:
+                recorder.write_all([goal], eps, [r], policy.task.config.max_steps)
             results.append(r)
         pos = [r.final_pos_err for r in results]
         orient = [r.final_orient_err for r in results]
@@ -214,12 +227,18 @@ def _evaluate(argv: list[str] | None) -> int:
     sim_config = inprocess_sim_config(arm_mode, seeds_for(args.seed)["sim"],
                                       position_noise_std=args.position_noise_std,
                                       actuation_delay_s=args.actuation_delay)
+    try:
+        recorder = open_recorder(args.record_bag, sim_config.control_period)
+    except BagError as exc:
+        return fail(str(exc))
     arm = make_inprocess_arm(sim_config, kinematics)
     t0 = time.perf_counter()
     try:
-        rungs = evaluate_policy(policy, goals, arm, epsilons)
+        rungs = evaluate_policy(policy, goals, arm, epsilons, recorder)
     finally:
         arm.close()
+        if recorder is not None:
+            recorder.writer.close()
     wall_s = time.perf_counter() - t0
 
     print(f"checkpoint {policy.checkpoint_path} (epoch {policy.epoch}, e_m "
@@ -249,7 +268,21 @@ def _evaluate(argv: list[str] | None) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(report, indent=2) + "\n")
         print(f"wrote {out}")
+    if recorder is not None:
+        print(f"recorded {recorder.episodes} episodes ({recorder.writer.count} messages) in "
+              f"{recorder.writer.path}; play it back with: viewer --bag {recorder.writer.path}")
     return EXIT_OK
+
+
+def open_recorder(path: str | None, step_s: float) -> Any:
+    """An ``EpisodeRecorder`` into a new bag at ``path``, or None without one; BagError
+    (a sentence naming the path) when it cannot be created."""
+    if path is None:
+        return None
+    from pccl_agent.training.recording import EpisodeRecorder
+    from pccl_msgs_py.bags import BagWriter
+
+    return EpisodeRecorder(BagWriter(path), step_s)
 
 
 if __name__ == "__main__":
