@@ -77,6 +77,19 @@ def topic_name(namespace: str, relative: str) -> str:
     return f"/{ns}/{relative}" if ns else f"/{relative}"
 
 
+def check_new_bag(path: str | Path) -> Path:
+    """``path`` as a place a new recording may go (absent, or an empty folder, inside an
+    existing folder), or BagError saying why not. Commands call it before any work, so a
+    bad path costs nothing."""
+    path = Path(path)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise BagError(f"{path} already exists and is not an empty folder: name a new folder "
+                       "for the recording")
+    if not path.parent.is_dir():
+        raise BagError(f"cannot record into {path}: {path.parent} is not a folder")
+    return path
+
+
 class BagWriter:
     """Writes contract messages into a new rosbag2 folder (MCAP storage).
 
@@ -88,14 +101,9 @@ class BagWriter:
     def __init__(self, path: str | Path, namespace: str = "") -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
-        self.path = Path(path)
+        self.path = check_new_bag(path)
         if self.path.exists():
-            if not self.path.is_dir() or any(self.path.iterdir()):
-                raise BagError(f"{self.path} already exists and is not an empty folder: "
-                               "name a new folder for the recording")
-            self.path.rmdir()  # rosbags creates the folder itself
-        if not self.path.parent.is_dir():
-            raise BagError(f"cannot record into {self.path}: {self.path.parent} is not a folder")
+            self.path.rmdir()  # empty (checked): rosbags creates the folder itself
         self._store = _typestore()
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         try:

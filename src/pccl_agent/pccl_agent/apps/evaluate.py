@@ -32,7 +32,7 @@ from typing import Any
 
 from pccl_agent.config import ARM_MODES
 from pccl_agent.training.checkpoint import CheckpointError
-from pccl_msgs_py.bags import BagError
+from pccl_msgs_py.bags import BagError, check_new_bag
 from pccl_msgs_py.exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, sigterm_as_interrupt
 
 DEFAULT_LADDER = (0.01, 0.02, 0.05, 0.10)
@@ -204,6 +204,11 @@ def _evaluate(argv: list[str] | None) -> int:
         return fail(f"--position-noise-std must be >= 0, got {args.position_noise_std}")
     if not (math.isfinite(args.actuation_delay) and 0 <= args.actuation_delay <= 1.0):
         return fail(f"--actuation-delay must be in [0, 1] s, got {args.actuation_delay}")
+    try:
+        if args.record_bag is not None:
+            check_new_bag(args.record_bag)
+    except BagError as exc:
+        return fail(str(exc))
 
     # Heavy imports (torch, pinocchio, mujoco) only after the arguments are known good.
     from pccl_agent.task.goals import GoalSampler

@@ -70,6 +70,7 @@ from pccl_agent.config import ARM_MODES
 from pccl_agent.serving.goal_queue import GOAL_POLICIES, ReachReport, ServeSettings
 from pccl_agent.serving.shipped import SHIPPED_POLICY, shipped_policy_dir
 from pccl_agent.training.checkpoint import CheckpointError
+from pccl_msgs_py.bags import BagError, check_new_bag
 from pccl_msgs_py.contract import GOAL_TOPIC
 from pccl_msgs_py.exit_codes import (
     EXIT_INTERRUPTED,
@@ -86,6 +87,7 @@ if TYPE_CHECKING:  # rclpy, torch and pinocchio load only once the arguments are
     from pccl_agent.serving.reacher import Reacher
     from pccl_agent.task.validation import GoalValidator, WorkspaceConfig
     from pccl_agent.training.policy import TrainedPolicy
+    from pccl_agent.training.recording import LiveRecorder
     from pccl_agent.transports.graph import NodeGraph
     from pccl_agent.transports.ros import AgentRosInterface
 
@@ -148,6 +150,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds to wait at start for the arm node (default 30)")
     p.add_argument("--log-dir", default=None,
                    help="--arm sim: folder for sim_node.log (default: a new temporary folder)")
+    p.add_argument("--record-bag", metavar="DIR",
+                   help="record joint states, tool pose, goals, commands, epsilon and reach "
+                        "results as a rosbag2 MCAP folder DIR (new or empty), on the wall "
+                        "clock; play it back with: viewer --bag DIR")
     return p
 
 
@@ -237,7 +243,7 @@ class GoalServer:
     """
 
     def __init__(self, ros: AgentRosInterface, reacher: Reacher, validator: GoalValidator,
-                 settings: ServeSettings) -> None:
+                 settings: ServeSettings, recorder: LiveRecorder | None = None) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
         from geometry_msgs.msg import PoseStamped
 
@@ -246,6 +252,7 @@ class GoalServer:
         from pccl_msgs_py.qos import STATUS_QOS
 
         self.ros = ros
+        self.recorder = recorder  # --record-bag: goals and results go into the bag too
         node = ros.node
         self.name = node.get_fully_qualified_name()
         self._result_pub = node.create_publisher(DiagnosticStatus, contract.REACH_RESULT_TOPIC,
@@ -258,11 +265,16 @@ class GoalServer:
         from pccl_msgs_py.conversions import stamp_to_ns
 
         p, o = msg.pose.position, msg.pose.orientation
+        if self.recorder is not None:
+            self.recorder.goal([p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
         self.queue.offer(stamp_to_ns(msg.header.stamp), msg.header.frame_id,
                          [p.x, p.y, p.z], [o.x, o.y, o.z, o.w])
 
     def _publish(self, report: ReachReport) -> None:
         self._result_pub.publish(result_message(report, self.name))
+        if self.recorder is not None:
+            self.recorder.reach_result(report.severity, report.message, report.values(),
+                                       self.name)
 
     def abandon_pending(self, reason: str) -> None:
         self.queue.abandon_pending(reason)
@@ -317,7 +329,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         check_arguments(args)
-    except ValueError as exc:
+        if args.record_bag is not None:
+            check_new_bag(args.record_bag)
+    except (ValueError, BagError) as exc:
         return fail(str(exc))
 
     # Heavy imports (torch, pinocchio, rclpy) only after the arguments are known good.
@@ -334,11 +348,29 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         return fail(f"bad workspace: {exc}")
     settings = resolve_settings(args, policy.config)
-    return _serve(policy, validator, settings, args, ros_args)
+    recorder = None
+    if args.record_bag is not None:
+        from pccl_agent.training.recording import LiveRecorder
+        from pccl_msgs_py.bags import BagWriter
+
+        try:
+            recorder = LiveRecorder(BagWriter(args.record_bag, namespace_remap(ros_args)
+                                              or args.namespace))
+        except BagError as exc:
+            return fail(str(exc))
+    try:
+        return _serve(policy, validator, settings, args, ros_args, recorder)
+    finally:
+        if recorder is not None:
+            recorder.writer.close()
+            print(f"serve: recorded {recorder.writer.count} messages in "
+                  f"{recorder.writer.path}; play it back with: viewer --bag "
+                  f"{recorder.writer.path}", file=sys.stderr)
 
 
 def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSettings,
-           args: argparse.Namespace, ros_args: list[str]) -> int:
+           args: argparse.Namespace, ros_args: list[str],
+           recorder: LiveRecorder | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException
 
@@ -356,8 +388,11 @@ def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSetti
             graph.start()
         ros = AgentRosInterface(args.namespace, args.arm_timeout, need_curriculum=False,
                                 ros_args=ros_args, spin_while_stepping=True)
-        reacher = Reacher(policy, ros.arm, settings.max_steps, settings.reset_each_goal)
-        server = GoalServer(ros, reacher, validator, settings)
+        arm = ros.arm if recorder is None else recorder.wrap(ros.arm)
+        if recorder is not None:
+            recorder.epsilon(settings.epsilon)
+        reacher = Reacher(policy, arm, settings.max_steps, settings.reset_each_goal)
+        server = GoalServer(ros, reacher, validator, settings, recorder)
         log = ros.node.get_logger()
         try:
             ros.wait_for_graph(args.discovery_timeout)

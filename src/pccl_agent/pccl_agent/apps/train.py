@@ -19,7 +19,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import yaml
 
@@ -38,6 +38,7 @@ from pccl_agent.training.checkpoint import CheckpointError
 from pccl_agent.training.run_lock import RunFolderBusyError, RunFolderLock
 from pccl_curriculum.schedules import KINDS
 from pccl_msgs_py.arm import ArmTimeoutError
+from pccl_msgs_py.bags import BagError, check_new_bag
 from pccl_msgs_py.exit_codes import (
     EXIT_INTERRUPTED,
     EXIT_NODE_DIED,
@@ -45,6 +46,9 @@ from pccl_msgs_py.exit_codes import (
     EXIT_UNAVAILABLE,
     EXIT_USAGE,
 )
+
+if TYPE_CHECKING:  # torch and pinocchio load only once the arguments are good
+    from pccl_agent.training.recording import EpisodeRecorder
 
 logger = logging.getLogger("pccl_agent.apps.train")
 
@@ -121,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="any config field, YAML-typed, e.g. --set ddpg.batch_size=256")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--record-bag", metavar="DIR",
+                   help="record every evaluation episode (joint states, tool pose, goal, "
+                        "commands, epsilon, reach results) as a rosbag2 MCAP folder DIR (new "
+                        "or empty), each on its own time; play it back with: viewer --bag DIR")
     p.add_argument("--print-config", action="store_true",
                    help="print the resolved config and exit")
     return p
@@ -218,6 +226,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.print_config:
         print(yaml.safe_dump(config.to_dict(), sort_keys=False))
         return EXIT_OK
+    if args.record_bag is not None:
+        try:
+            check_new_bag(args.record_bag)
+        except BagError as exc:
+            print(f"train: {exc}", file=sys.stderr)
+            return EXIT_CONFIG
     recipe = recipe_of(config)
     if not args.resume and recipe != args.preset:
         recipe = f"{args.preset}, changed by --config/flags/--set ({recipe})"
@@ -237,13 +251,40 @@ def main(argv: list[str] | None = None) -> int:
                           f"{config.train.epochs} epochs done; nothing to do (more epochs: "
                           f"--resume {run_dir} --epochs N)")
                     return EXIT_OK
-            return _train(config, run_dir, resume, ros_args, recipe)
+            recorder = None
+            if args.record_bag is not None:
+                recorder = _open_recorder(args.record_bag, config)
+                if recorder is None:
+                    return EXIT_CONFIG
+            try:
+                return _train(config, run_dir, resume, ros_args, recipe, recorder)
+            finally:
+                if recorder is not None:
+                    recorder.writer.close()
+                    print(f"train: recorded {recorder.episodes} evaluation episodes in "
+                          f"{recorder.writer.path}; play them back with: viewer --bag "
+                          f"{recorder.writer.path}", file=sys.stderr)
     except RunFolderBusyError as exc:
         print(f"train: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     except CheckpointError as exc:
         print(f"train: cannot resume: {exc}", file=sys.stderr)
         return EXIT_CONFIG
+
+
+def _open_recorder(path: str, config: ExperimentConfig) -> EpisodeRecorder | None:
+    """An EpisodeRecorder into a new bag at ``path`` on the run's control period, or None
+    after printing why it cannot be made."""
+    from pccl_agent.training.recording import EpisodeRecorder
+    from pccl_agent.training.session import sim_config_for
+    from pccl_msgs_py.bags import BagError, BagWriter
+
+    try:
+        return EpisodeRecorder(BagWriter(path, config.train.namespace),
+                               sim_config_for(config).control_period)
+    except BagError as exc:
+        print(f"train: {exc}", file=sys.stderr)
+        return None
 
 
 def _epochs_done(run_dir: Path) -> int | None:
@@ -257,8 +298,9 @@ def _epochs_done(run_dir: Path) -> int | None:
 
 
 def _train(config: ExperimentConfig, run_dir: Path, resume: bool, ros_args: list[str],
-           recipe: str = "") -> int:
-    """Run the session in ``run_dir`` (locked by the caller); returns the exit code."""
+           recipe: str = "", recorder: EpisodeRecorder | None = None) -> int:
+    """Run the session in ``run_dir`` (locked by the caller), its evaluations recorded into
+    ``recorder`` if given; returns the exit code."""
     config_text = yaml.safe_dump(config.to_dict(), sort_keys=False)
     if not resume:
         (run_dir / "config.yaml").write_text(config_text)
@@ -276,6 +318,7 @@ def _train(config: ExperimentConfig, run_dir: Path, resume: bool, ros_args: list
                              recipe=recipe) as session:
             if resume:  # only once the checkpoint and replay were accepted
                 (run_dir / "config.yaml").write_text(config_text)
+            session.trainer.eval_recorder = recorder
             result = session.run()
     except KeyboardInterrupt:
         return _interrupted(run_dir)

@@ -30,6 +30,7 @@ from pccl_agent.training.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
+from pccl_agent.training.recording import EpisodeRecorder
 from pccl_agent.training.rollout import EpisodeResult, replay_fields, run_episode
 from pccl_agent.transports.affinity import thread_affinity
 from pccl_curriculum.schedules import epsilon_at
@@ -124,6 +125,7 @@ class Trainer:
         # run would have), and the code that continued it (``restore``'s ``origin``).
         self.resumes: list[dict[str, Any]] = []
         self.replay_files = ReplayFolder(self.run_dir / REPLAY_DIR)
+        self.eval_recorder: EpisodeRecorder | None = None  # train --record-bag
         self._replay_saved_until = 0  # transitions already in replay_files' segments
 
     # -- rollouts ----------------------------------------------------------------------
@@ -183,6 +185,9 @@ class Trainer:
     def evaluate(self, epsilon: float | None = None) -> dict[str, float]:
         """Greedy policy on the fixed evaluation goals at ``epsilon`` (default e_m)."""
         eps = self.config.final_precision if epsilon is None else epsilon
+        rec = self.eval_recorder
+        if rec is not None:
+            return self._summary(self._recorded_evaluation(eps, rec))
         with thread_affinity(self.rollout_cpus):
             if self.arm_batch is None:
                 results = [self.run_episode(g, eps, explore=False, collect=False)
@@ -190,6 +195,33 @@ class Trainer:
             else:
                 results = self._batched_episodes(self.eval_goals, eps, explore=False,
                                                  collect=False)
+        return self._summary(results)
+
+    def _recorded_evaluation(self, eps: float, rec: EpisodeRecorder) -> list[EpisodeResult]:
+        """``evaluate``'s episodes, the same ones, on arms that record into ``rec`` (train
+        --record-bag); each episode goes into the bag once it has ended."""
+        max_steps = self.config.task.max_steps
+        arm, batch = self.arm, self.arm_batch
+        with thread_affinity(self.rollout_cpus):
+            try:
+                if batch is None:
+                    self.arm = rec.wrap(arm)
+                    results = []
+                    for g in self.eval_goals:
+                        results.append(self.run_episode(g, eps, explore=False, collect=False))
+                        rec.write_all([g], eps, results[-1:], max_steps)
+                    return results
+                self.arm_batch = rec.wrap_batch(batch)
+                results = self._batched_episodes(self.eval_goals, eps, explore=False,
+                                                 collect=False)
+                rec.write_all(self.eval_goals, eps, results, max_steps)
+                return results
+            finally:
+                self.arm, self.arm_batch = arm, batch
+
+    @staticmethod
+    def _summary(results: list[EpisodeResult]) -> dict[str, float]:
+        """Success rate and median final errors of evaluation episodes."""
         return {"success": float(np.mean([r.success for r in results])),
                 "pos_err": float(np.median([r.final_pos_err for r in results])),
                 "orient_err": float(np.median([r.final_orient_err for r in results]))}
