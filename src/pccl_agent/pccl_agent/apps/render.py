@@ -25,6 +25,7 @@ import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -68,6 +69,24 @@ def record_reach(policy, arm, goal, epsilon: float) -> Reach:
     d_pos, d_orient = (float(d) for d in policy.task.distances(policy.task.pose7(state),
                                                                 desired7))
     return Reach(np.asarray(joints), desired7, success, d_pos, d_orient)
+
+
+def parse_goal(text: str) -> Any:
+    """'x,y,z,qx,qy,qz,qw' as a goal to reach (its joint angles unknown: NaN); ValueError
+    for anything but seven finite numbers with a unit quaternion (within 1e-3)."""
+    from pccl_agent.task.goals import Goal
+
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"'{text}' is not seven comma-separated numbers") from None
+    if len(values) != 7 or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"need seven finite numbers x,y,z,qx,qy,qz,qw, got '{text}'")
+    quat = np.asarray(values[3:])
+    norm = float(np.linalg.norm(quat))
+    if abs(norm - 1.0) > 1e-3:
+        raise ValueError(f"the quaternion's norm is {norm:.4f}, not 1")
+    return Goal(np.full(6, np.nan), np.asarray(values[:3]), quat / norm)
 
 
 def frames_to_show(n_states: int) -> list[int]:
@@ -129,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--goal-index", type=int, default=None,
                    help="which goal of the stream (default: the first one the policy "
                         "reaches, else the first)")
+    p.add_argument("--goal", metavar="X,Y,Z,QX,QY,QZ,QW", default=None,
+                   help="reach this tool pose (base_link, m and a unit quaternion) instead "
+                        "of one from the goal stream, e.g. a grasp pose a planner sent")
     p.add_argument("--min-steps", type=int, default=3,
                    help="prefer a reached goal that takes at least this many steps, so "
                         "the intermediate panels differ (default 3)")
@@ -170,6 +192,10 @@ def _render(argv: list[str] | None) -> int:
         return fail(f"--epsilon must be > 0, got {args.epsilon}")
     if args.seed < 0 or args.search < 1 or (args.goal_index is not None and args.goal_index < 0):
         return fail("--seed and --goal-index must be >= 0 and --search >= 1")
+    try:
+        given = None if args.goal is None else parse_goal(args.goal)
+    except ValueError as exc:
+        return fail(f"--goal: {exc}")
 
     from pccl_agent.task.goals import GoalSampler
     from pccl_agent.training.checkpoint import CheckpointError
@@ -186,10 +212,12 @@ def _render(argv: list[str] | None) -> int:
     kinematics = UR5eKinematics()
     sampler = GoalSampler(policy.config.goals, kinematics, seed=args.seed + EVAL_SEED_OFFSET)
     count = (args.goal_index + 1) if args.goal_index is not None else args.search
-    goals = [sampler.sample() for _ in range(count)]
+    goals = [sampler.sample() for _ in range(count)] if given is None else [given]
     arm = make_inprocess_arm(inprocess_sim_config("kinematic", seed=0), kinematics)
     try:
-        if args.goal_index is not None:
+        if given is not None:
+            index, reach = 0, record_reach(policy, arm, given, epsilon)
+        elif args.goal_index is not None:
             index, reach = args.goal_index, record_reach(policy, arm, goals[-1], epsilon)
         else:
             index, reach = 0, None
@@ -214,7 +242,8 @@ def _render(argv: list[str] | None) -> int:
     titles[-1] = f"final, step {indices[-1]}" if len(indices) > 1 else titles[-1]
     outcome = "reached" if reach.success else "NOT reached"
     run = policy.checkpoint_path.parent
-    caption = (f"{run.parent.name}/{run.name} (epoch {policy.epoch}): goal {index} "
+    which = "the given goal" if given is not None else f"goal {index}"
+    caption = (f"{run.parent.name}/{run.name} (epoch {policy.epoch}): {which} "
                f"{outcome} at epsilon {epsilon:g}; final error {100 * reach.final_pos_err:.1f} "
                f"cm / {reach.final_orient_err:.3f} rad. Goal: sphere + RGB axes; tool: small "
                "axes.")
