@@ -55,8 +55,8 @@ Commands: train, serve (the message names the node and shows the tail of its log
 EXIT_INTERRUPTED: Final[int] = 130
 """Interrupted by SIGINT (Ctrl-C) or SIGTERM; what was saved so far is kept.
 
-Commands: train, evaluate, serve, render, experiments, run_records --verify (128 + SIGINT,
-as a shell reports it).
+Commands: train, evaluate, serve, render, viewer, experiments, run_records --verify (128 +
+SIGINT, as a shell reports it).
 """
 
 
