@@ -26,7 +26,8 @@ RUN if [ -n "$TORCH_INDEX_URL" ]; then \
     else \
         pip3 install torch==2.13.0; \
     fi \
-    && pip3 install "mujoco==4.0.1" "gymnasium>=1.0" "tensorboard>=2.16"
+    && pip3 install "mujoco==4.0.1" "gymnasium>=1.0" "tensorboard>=2.16" "viser==1.1.1" \
+        "rosbags==0.11.9"
 
 WORKDIR /ws
 COPY src/ /ws/src/

@@ -13,6 +13,9 @@
   <exec_depend>pinocchio</exec_depend>
   <!-- MuJoCo 4.0.1 comes from PyPI (docker/ and requirements.txt pin it) -->
   <exec_depend>python3-mujoco-pip</exec_depend>
+  <!-- the viewer's web page and its playback of recordings (requirements.txt pins them) -->
+  <exec_depend>python3-viser-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
