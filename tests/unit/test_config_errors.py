@@ -96,3 +96,24 @@ def test_a_reward_of_the_wrong_type_gets_no_defaults_rather_than_a_type_error(re
     # train reads the reward from the file before the file is checked
     assert paper_defaults_for(reward) == {}
     assert "ddpg" not in preset_overrides("precise", reward)
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("position_noise_std", -0.001, "position_noise_std must be >= 0"),
+    ("position_noise_std", float("nan"), "position_noise_std must be >= 0"),
+    ("actuation_delay_s", 1.5, "actuation_delay_s must be in"),
+    ("actuation_delay_s", float("inf"), "actuation_delay_s must be in"),
+])
+def test_simulated_arm_imperfections_are_checked(field: str, value: float, message: str) -> None:
+    config = ExperimentConfig()
+    setattr(config.train, field, value)
+    with pytest.raises(ValueError, match=message):
+        config.validate()
+
+
+def test_an_attached_arm_refuses_simulated_imperfections() -> None:
+    config = ExperimentConfig()
+    config.train.spawn_nodes = False
+    config.train.position_noise_std = 0.002
+    with pytest.raises(ValueError, match="attached arm"):
+        config.validate()

@@ -148,3 +148,20 @@ def test_stop_ends_a_child_that_ignores_sigint_and_sigterm(tmp_path: Path) -> No
     assert stubborn.returncode == -9  # SIGKILL, after SIGINT and SIGTERM were ignored
     assert polite.returncode not in (None, -9)  # ended by SIGINT, not killed
     assert took < 5.0
+
+
+def test_the_standin_imperfections_reach_sim_node_with_a_longer_period() -> None:
+    """Training noise and dead time go to the child as SimConfig parameters, and the control
+    period grows by the delay (as in process), so both transports simulate the same arm."""
+    from pccl_agent.training.session import sim_config_for
+
+    config = ExperimentConfig()
+    config.train.arm_mode = "dynamic"
+    config.train.position_noise_std = 0.002
+    config.train.actuation_delay_s = 0.05
+    params = _params(sim_node_args(config, sim_seed=3))
+    inproc = sim_config_for(config)
+    assert params["position_noise_std"] == "0.002" and params["actuation_delay_s"] == "0.05"
+    assert float(params["control_period"]) == inproc.control_period > 0.05
+    assert inproc.position_noise_std == 0.002 and inproc.actuation_delay_s == 0.05
+    assert "control_period" not in _params(sim_node_args(ExperimentConfig(), sim_seed=3))

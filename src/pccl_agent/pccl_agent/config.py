@@ -186,6 +186,14 @@ class TrainConfig:
     most one step each, which are not transitions. Evaluation always starts at the initial
     pose (the paper's). 0 = the paper's fixed start. The moves are straight joint-space
     lines that do not avoid the table: meant for simulated arms."""
+    position_noise_std: float = 0.0
+    """Simulated arms: Gaussian noise (rad) on every joint reading the agent gets, as the
+    stand-in evaluation (``research.grids.REAL_ROBOT_STANDIN``) has; 0 = exact readings.
+    With actuation_delay_s and arm_mode 'dynamic' the policy trains on the arm it is judged
+    on. Not for an attached arm (spawn_nodes false): a real arm brings its own."""
+    actuation_delay_s: float = 0.0
+    """Simulated arms: dead time (s, at most 1) before each command starts moving; the
+    control period grows by as much, so a move is never cut short."""
     lockstep_busy_poll_s: float = 0.002
     """ros transport: how long the agent polls for the arm's answer to a step before it
     blocks (pccl_agent.transports.lockstep).
@@ -230,6 +238,15 @@ class TrainConfig:
         if not 0.0 <= self.random_start_fraction <= 1.0:  # also refuses NaN
             raise ValueError(f"random_start_fraction must be in [0, 1], got "
                              f"{self.random_start_fraction}")
+        if not 0.0 <= self.position_noise_std < math.inf:  # also refuses NaN
+            raise ValueError(f"position_noise_std must be >= 0 rad, got "
+                             f"{self.position_noise_std}")
+        if not 0.0 <= self.actuation_delay_s <= 1.0:
+            raise ValueError(f"actuation_delay_s must be in [0, 1] s, got "
+                             f"{self.actuation_delay_s}")
+        if (self.position_noise_std or self.actuation_delay_s) and not self.spawn_nodes:
+            raise ValueError("position_noise_std and actuation_delay_s shape a simulated arm; "
+                             "an attached arm (spawn_nodes false) has its own")
         if not 0.0 <= self.lockstep_busy_poll_s <= 1.0:  # also refuses NaN
             raise ValueError(f"lockstep_busy_poll_s must be in [0, 1] s, got "
                              f"{self.lockstep_busy_poll_s}")

@@ -203,6 +203,16 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                           "train.num_arms=10", "ddpg.hidden=[256, 256]",
                           "ddpg.batch_size=256", "ddpg.updates_per_epoch=32",
                           "task.jacobian_step_features=true")),
+    # ... trained on the arm it is judged on: the dynamic arm with the stand-in's sensor noise
+    # and dead time (research.grids.REAL_ROBOT_STANDIN).
+    "precise-gain-0.25+log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+jacobian-step"
+    "+standin-training": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          "task.wrist_coupling=false", "goals.wrist_coupling=false",
+                          "train.num_arms=10", "ddpg.hidden=[256, 256]",
+                          "ddpg.batch_size=256", "ddpg.updates_per_epoch=32",
+                          "task.jacobian_step_features=true", "train.arm_mode=dynamic",
+                          "train.position_noise_std=0.002", "train.actuation_delay_s=0.05")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",

@@ -36,7 +36,10 @@ reaches."""
 
 def sim_config_for(config: ExperimentConfig) -> SimConfig:
     """The simulator both transports run for this config (same mode, same seed)."""
-    return inprocess_sim_config(config.train.arm_mode, seeds_for(config.train.seed)["sim"])
+    train = config.train
+    return inprocess_sim_config(train.arm_mode, seeds_for(train.seed)["sim"],
+                                position_noise_std=train.position_noise_std,
+                                actuation_delay_s=train.actuation_delay_s)
 
 
 class TrainingSession:

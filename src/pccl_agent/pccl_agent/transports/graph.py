@@ -40,6 +40,15 @@ def sim_node_args(config: ExperimentConfig, sim_seed: int,
     args += _param("mode", config.train.arm_mode)
     args += _param("seed", sim_seed)
     args += _param("idle_publish_hz", float(idle_publish_hz))
+    train = config.train
+    if train.position_noise_std or train.actuation_delay_s:  # the stand-in's imperfections
+        from pccl_agent.transports.inprocess import inprocess_sim_config
+
+        sim = inprocess_sim_config(train.arm_mode, sim_seed, train.position_noise_std,
+                                   train.actuation_delay_s)
+        args += _param("position_noise_std", float(sim.position_noise_std))
+        args += _param("actuation_delay_s", float(sim.actuation_delay_s))
+        args += _param("control_period", float(sim.control_period))
     if config.train.namespace:
         args += ["-r", f"__ns:={config.train.namespace}"]
     return args
