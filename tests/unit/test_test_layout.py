@@ -86,8 +86,9 @@ def test_every_test_file_is_in_a_kind_folder_and_named_alike() -> None:
                  if p.parent.parent != TESTS or p.parent.name not in KINDS]
     assert misplaced == []
     assert [p.name for p in all_test_files() if not TEST_NAME.fullmatch(p.name)] == []
-    assert {p.name for p in TESTS.iterdir() if p.is_dir() and p.name != "__pycache__"} == {
-        *KINDS, "data"}
+    folders = {p.name for p in TESTS.iterdir() if p.is_dir() and p.name != "__pycache__"
+               and not p.name.startswith(".")}
+    assert folders == {*KINDS, "data"}
 
 
 def test_the_owner_rule_on_examples() -> None:
