@@ -402,3 +402,31 @@ def test_following_the_jacobian_step_converges_on_a_nearby_goal(step_scaling: st
 def test_jacobian_damping_must_be_positive() -> None:
     with pytest.raises(ValueError, match="jacobian_damping"):
         TaskConfig(jacobian_damping=0.0).validate()
+
+
+def test_with_the_wrist_coupled_the_step_leaves_wrist_1_to_the_coupling() -> None:
+    """The coupled arm drives five joints: the step asks nothing of wrist_1 and, taken as
+    the action, closes the error to a goal the coupled arm can reach."""
+    from pccl_agent.task.wrist import couple_wrist
+
+    task = ReachTask(TaskConfig(wrist_coupling=True, wrist_coupling_rule="planar",
+                                step_scaling="goal_distance", step_gain=0.25,
+                                jacobian_step_features=True))
+    kin = UR5eKinematics()
+    start = couple_wrist(np.array([0.2, -1.4, 1.5, 0.0, -1.5, 0.3]), rule="planar")
+    goal_joints = couple_wrist(start + np.array([0.06, 0.05, -0.07, 0.0, 0.04, -0.05]),
+                               rule="planar")
+    goal_pose = kin.fk(goal_joints)
+    desired7 = np.concatenate([goal_pose.position, goal_pose.quat_xyzw])
+    q = start.copy()
+    for _ in range(60):
+        pose = kin.fk(q)
+        tool7 = np.concatenate([pose.position, pose.quat_xyzw])
+        state = np.concatenate([task.encode_pose(tool7), q])
+        action = task.observation(state, task.encode_pose(desired7), 0.01)[-6:]
+        assert abs(action[3]) < 1e-9
+        q = q + task.action_to_increment(action, q, tool7, desired7)
+    pose = kin.fk(q)
+    d_pos, d_orient = task.distances(np.concatenate([pose.position, pose.quat_xyzw]),
+                                     desired7)
+    assert d_pos < 1e-3 and d_orient < 1e-3

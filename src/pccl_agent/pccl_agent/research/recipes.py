@@ -188,6 +188,13 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
         "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
                           *_PLANAR_WRIST, "train.num_arms=10", "ddpg.hidden=[256, 256]",
                           "ddpg.batch_size=256", "ddpg.updates_per_epoch=32")),
+    # The damped-least-squares step towards the goal as an input, on the coupled task.
+    "precise-gain-0.25+log-reward+planar-wrist+arms-10+hidden-256x256+batch-256x32"
+    "+jacobian-step": (
+        "dense", "pccl", (*_PRECISE_BASE, "task.step_gain=0.25", "task.dense_shape=log",
+                          *_PLANAR_WRIST, "train.num_arms=10", "ddpg.hidden=[256, 256]",
+                          "ddpg.batch_size=256", "ddpg.updates_per_epoch=32",
+                          "task.jacobian_step_features=true")),
     # The product's task: every tool pose above the table, all six joints free (goals drawn
     # uniformly in joint space with wrist_1 free too), on the dense preset's other settings:
     # where the best recipe for the coupled task stands on it.

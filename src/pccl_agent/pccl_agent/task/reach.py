@@ -209,7 +209,10 @@ class ReachTask:
         state_vec = np.asarray(state_vec, dtype=np.float64)
         error = self.goal_error(state_vec, goal_vec)
         joints = state_vec[..., self.goal_dim:self.goal_dim + NUM_JOINTS]
-        step = damped_least_squares(tool_jacobian(joints), error, cfg.jacobian_damping)
+        jacobian = tool_jacobian(joints)
+        if cfg.wrist_coupling:  # wrist_1 follows lift and elbow: the arm the policy drives
+            jacobian = self._coupled_jacobian(jacobian, joints)
+        step = damped_least_squares(jacobian, error, cfg.jacobian_damping)
         if cfg.step_scaling == "fixed":
             scale = cfg.action_scale
         else:  # the same step scale as action_to_increment, from the error's two norms
@@ -217,6 +220,22 @@ class ReachTask:
                     + np.linalg.norm(error[..., 3:], axis=-1, keepdims=True))
             scale = np.clip(cfg.step_gain * size, cfg.min_step, cfg.action_scale)
         return np.clip(step / scale, -1.0, 1.0)
+
+    def _coupled_jacobian(self, jacobian: np.ndarray, joints: np.ndarray) -> np.ndarray:
+        """The Jacobian of the five driven joints with wrist_1 coupled (its column folded
+        into shoulder_lift's and elbow's by the chain rule, then zero), so the damped step
+        asks nothing of the joint the action cannot move."""
+        rule, h = self.config.wrist_coupling_rule, 1e-6
+        lift, elbow = joints[..., 1], joints[..., 2]
+        base = coupled_wrist_1(lift, elbow, rule)
+        d_lift = (coupled_wrist_1(lift + h, elbow, rule) - base) / h
+        d_elbow = (coupled_wrist_1(lift, elbow + h, rule) - base) / h
+        out = np.array(jacobian, copy=True)
+        wrist = out[..., :, 3]
+        out[..., :, 1] += wrist * np.asarray(d_lift)[..., None]
+        out[..., :, 2] += wrist * np.asarray(d_elbow)[..., None]
+        out[..., :, 3] = 0.0
+        return out
 
     def goal_error_features(self, state_vec: np.ndarray, goal_vec: np.ndarray,
                             eps: np.ndarray) -> np.ndarray:
