@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
+from pccl_agent.apps import evaluate
 from pccl_msgs_py.exit_codes import EXIT_OK, EXIT_USAGE
 from pccl_sim_bridge.kinematics import UR5eKinematics
+from pccl_sim_bridge.viewer import app as viewer_app
 
 RECORD = (Path(__file__).resolve().parents[2] / "docs" / "results" / "runs"
           / "paper-precise-v2-1500ep" / "dense-pccl-s0")
@@ -33,13 +35,13 @@ def read(bag: Path) -> list[tuple[str, int, object]]:
                 for c, t, raw in reader.messages()]
 
 
-def test_evaluate_records_an_mcap_of_its_episodes(tmp_path: Path) -> None:
+def test_evaluate_records_an_mcap_of_its_episodes(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture) -> None:
     bag = tmp_path / "eval-bag"
-    proc = run("pccl_agent.apps.evaluate", "--checkpoint", str(RECORD), "--episodes", "2",
-               "--ladder", "none", "--json", str(tmp_path / "eval.json"),
-               "--record-bag", str(bag))
-    assert proc.returncode == EXIT_OK, proc.stderr
-    assert f"viewer --bag {bag}" in proc.stdout
+    rc = evaluate.main(["--checkpoint", str(RECORD), "--episodes", "2", "--ladder", "none",
+                        "--json", str(tmp_path / "eval.json"), "--record-bag", str(bag)])
+    assert rc == EXIT_OK
+    assert f"viewer --bag {bag}" in capsys.readouterr().out
     assert len(list(bag.glob("*.mcap"))) == 1
     messages = read(bag)
     types = {topic: type(msg).__name__ for topic, _, msg in messages}
@@ -93,14 +95,15 @@ def test_train_records_its_evaluations_on_several_arms(tmp_path: Path) -> None:
     assert len(results) == 6
 
 
-def test_a_recording_never_lands_on_another(tmp_path: Path) -> None:
+def test_a_recording_never_lands_on_another(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture) -> None:
     taken = tmp_path / "taken"
     taken.mkdir()
     (taken / "x").write_text("mine")
-    proc = run("pccl_agent.apps.evaluate", "--checkpoint", str(RECORD), "--episodes", "1",
-               "--record-bag", str(taken))
-    assert proc.returncode == EXIT_USAGE
-    assert proc.stderr.strip().splitlines() == [
+    rc = evaluate.main(["--checkpoint", str(RECORD), "--episodes", "1",
+                        "--record-bag", str(taken)])
+    assert rc == EXIT_USAGE
+    assert capsys.readouterr().err.strip().splitlines() == [
         f"evaluate: {taken} already exists and is not an empty folder: name a new folder "
         "for the recording"]
     assert [p.name for p in taken.iterdir()] == ["x"]
@@ -112,15 +115,18 @@ def test_a_recording_never_lands_on_another(tmp_path: Path) -> None:
      "is not an MCAP file"),
     (lambda d: (d / "run").mkdir() or d / "run", "is not a rosbag2 folder"),
 ])
-def test_viewer_refuses_what_is_no_recording(tmp_path: Path, make, words: str) -> None:
+def test_viewer_refuses_what_is_no_recording(tmp_path: Path, make, words: str,
+                                            capsys: pytest.CaptureFixture) -> None:
     path = make(tmp_path)
-    proc = run("pccl_sim_bridge.viewer.app", "--bag", str(path), timeout=60)
-    assert proc.returncode == EXIT_USAGE
-    lines = proc.stderr.strip().splitlines()
+    assert viewer_app.main(["--bag", str(path)]) == EXIT_USAGE
+    lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("viewer: ") and words in lines[0]
 
 
-def test_viewer_refuses_a_bad_port() -> None:
-    proc = run("pccl_sim_bridge.viewer.app", "--port", "70000", timeout=60)
-    assert proc.returncode == EXIT_USAGE
-    assert "port must be in 0..65535, got 70000" in proc.stderr
+def test_viewer_refuses_a_bad_port_and_host(capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as exit_info:  # argparse's own exit for a bad value
+        viewer_app.main(["--port", "70000"])
+    assert exit_info.value.code == EXIT_USAGE
+    assert "port must be in 0..65535, got 70000" in capsys.readouterr().err
+    assert viewer_app.main(["--host", "no.such.host.invalid"]) == EXIT_USAGE
+    assert capsys.readouterr().err.startswith("viewer: --host no.such.host.invalid: ")

@@ -19,8 +19,8 @@ RECORDS = Path(__file__).resolve().parents[2] / "docs" / "results" / "runs"
 GRID = "paper-precise-v2-1500ep"
 
 
-@pytest.fixture()
-def drawn(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> matplotlib.figure.Figure:
+@pytest.fixture(scope="module")
+def drawn(tmp_path_factory: pytest.TempPathFactory) -> matplotlib.figure.Figure:
     """Fig. 3 of three seeds of the precise grid's sparse cells (their DDPG band, mean - 1 SD,
     reaches -0.16 unclipped), kept open for inspection."""
     by_cell = {}
@@ -28,9 +28,11 @@ def drawn(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> matplotlib.figure.
         by_cell[("sparse", method)] = [load_run(RECORDS / GRID / f"sparse-{method}-s{s}")
                                        for s in range(3)]
     kept: list = []
-    monkeypatch.setattr(plt, "close", kept.append)
-    plot_fig3(by_cell, tmp_path / "fig3.png", f"{GRID}: 1500 epochs, seeds [0, 1, 2]")
-    assert (tmp_path / "fig3.png").stat().st_size > 10_000
+    out = tmp_path_factory.mktemp("fig3") / "fig3.png"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(plt, "close", kept.append)
+        plot_fig3(by_cell, out, f"{GRID}: 1500 epochs, seeds [0, 1, 2]")
+    assert out.stat().st_size > 10_000
     return kept[0]
 
 
