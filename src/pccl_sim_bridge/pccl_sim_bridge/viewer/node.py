@@ -9,6 +9,7 @@ times a second however fast the arm steps.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from typing import Any
 
@@ -45,6 +46,7 @@ class ViewerNode(Node):
         self._pending = False
         self._last_draw = 0.0
         self._warned: set[str] = set()
+        self._epsilon_heard = False  # serve publishes none: its results carry the value
         self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joints, SENSOR_QOS)
         self.create_subscription(PoseStamped, EE_POSE_TOPIC, self._on_tool, SENSOR_QOS)
         self.create_subscription(PoseStamped, GOAL_TOPIC, self._on_goal, STATUS_QOS)
@@ -85,8 +87,13 @@ class ViewerNode(Node):
             self._refused(GOAL_TOPIC, exc)
 
     def _on_epsilon(self, msg: Float64) -> None:
+        self._epsilon_heard = True
         self.display.show_epsilon(float(msg.data))
 
     def _on_result(self, msg: DiagnosticStatus) -> None:
         level = msg.level if isinstance(msg.level, int) else int.from_bytes(msg.level, "little")
-        self.display.show_result(level, msg.message, {kv.key: kv.value for kv in msg.values})
+        values = {kv.key: kv.value for kv in msg.values}
+        self.display.show_result(level, msg.message, values)
+        if not self._epsilon_heard:
+            with contextlib.suppress(KeyError, ValueError):  # a result without a number
+                self.display.show_epsilon(float(values["epsilon"]))
