@@ -156,6 +156,13 @@ class BagWriter:
             self.closed = True
             self._writer.close()
 
+    def finish(self) -> str:
+        """Close the bag; what a command tells its user about it: how much is in it, where,
+        and how to play it back."""
+        self.close()
+        return (f"{self.count} messages in {self.path}; play it back with: viewer --bag "
+                f"{self.path}")
+
     def __enter__(self) -> BagWriter:
         return self
 

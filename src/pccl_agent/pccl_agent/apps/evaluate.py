@@ -274,8 +274,7 @@ def _evaluate(argv: list[str] | None) -> int:
         out.write_text(json.dumps(report, indent=2) + "\n")
         print(f"wrote {out}")
     if recorder is not None:
-        print(f"recorded {recorder.episodes} episodes ({recorder.writer.count} messages) in "
-              f"{recorder.writer.path}; play it back with: viewer --bag {recorder.writer.path}")
+        print(f"recorded {recorder.episodes} episodes, {recorder.writer.finish()}")
     return EXIT_OK
 
 

@@ -362,10 +362,7 @@ def main(argv: list[str] | None = None) -> int:
         return _serve(policy, validator, settings, args, ros_args, recorder)
     finally:
         if recorder is not None:
-            recorder.writer.close()
-            print(f"serve: recorded {recorder.writer.count} messages in "
-                  f"{recorder.writer.path}; play it back with: viewer --bag "
-                  f"{recorder.writer.path}", file=sys.stderr)
+            print(f"serve: recorded {recorder.writer.finish()}", file=sys.stderr)
 
 
 def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSettings,

@@ -260,10 +260,8 @@ def main(argv: list[str] | None = None) -> int:
                 return _train(config, run_dir, resume, ros_args, recipe, recorder)
             finally:
                 if recorder is not None:
-                    recorder.writer.close()
-                    print(f"train: recorded {recorder.episodes} evaluation episodes in "
-                          f"{recorder.writer.path}; play them back with: viewer --bag "
-                          f"{recorder.writer.path}", file=sys.stderr)
+                    print(f"train: recorded {recorder.episodes} evaluation episodes, "
+                          f"{recorder.writer.finish()}", file=sys.stderr)
     except RunFolderBusyError as exc:
         print(f"train: {exc}", file=sys.stderr)
         return EXIT_CONFIG
