@@ -1,6 +1,6 @@
 """``--record-bag`` end to end: evaluate and train write rosbag2 MCAP recordings that
 ``rosbags`` reads back as the contract's messages, consistent with what the command printed;
-bad paths are one line and exit code 2, for the recorders and for ``viewer --bag``."""
+a bad path is one line and exit code 2 (``viewer --bag``'s own: test_viewer_app.py)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,6 @@ from rosbags.highlevel import AnyReader
 from pccl_agent.apps import evaluate
 from pccl_msgs_py.exit_codes import EXIT_OK, EXIT_USAGE
 from pccl_sim_bridge.kinematics import UR5eKinematics
-from pccl_sim_bridge.viewer import app as viewer_app
 
 RECORD = (Path(__file__).resolve().parents[2] / "docs" / "results" / "runs"
           / "paper-precise-v2-1500ep" / "dense-pccl-s0")
@@ -107,26 +106,3 @@ def test_a_recording_never_lands_on_another(tmp_path: Path,
         f"evaluate: {taken} already exists and is not an empty folder: name a new folder "
         "for the recording"]
     assert [p.name for p in taken.iterdir()] == ["x"]
-
-
-@pytest.mark.parametrize("make, words", [
-    (lambda d: d / "missing", "no such file or folder"),
-    (lambda d: (d / "notes.mcap").write_text("hello") and d / "notes.mcap",
-     "is not an MCAP file"),
-    (lambda d: (d / "run").mkdir() or d / "run", "is not a rosbag2 folder"),
-])
-def test_viewer_refuses_what_is_no_recording(tmp_path: Path, make, words: str,
-                                            capsys: pytest.CaptureFixture) -> None:
-    path = make(tmp_path)
-    assert viewer_app.main(["--bag", str(path)]) == EXIT_USAGE
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("viewer: ") and words in lines[0]
-
-
-def test_viewer_refuses_a_bad_port_and_host(capsys: pytest.CaptureFixture) -> None:
-    with pytest.raises(SystemExit) as exit_info:  # argparse's own exit for a bad value
-        viewer_app.main(["--port", "70000"])
-    assert exit_info.value.code == EXIT_USAGE
-    assert "port must be in 0..65535, got 70000" in capsys.readouterr().err
-    assert viewer_app.main(["--host", "no.such.host.invalid"]) == EXIT_USAGE
-    assert capsys.readouterr().err.startswith("viewer: --host no.such.host.invalid: ")
