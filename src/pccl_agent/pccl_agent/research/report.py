@@ -299,9 +299,11 @@ def runs_table(cells: dict[str, dict]) -> list[str]:
     for name, c in cells.items():
         for r in c["runs"]:
             copied = f" (copy of {r['reused_from']})" if r.get("reused_from") else ""
+            retried = f"; retried after {len(r['retries'])} lost attempt(s)" \
+                if r.get("retries") else ""
             lines.append(f"| {name} | {r['folder']}{copied} | {r['seed']} | {r['epochs']} | "
                          f"{r['commit'][:10]} | {r['machine']} | "
-                         f"{describe_resumes(r.get('resumes'))} |")
+                         f"{describe_resumes(r.get('resumes'))}{retried} |")
     return [*lines, "", prose.paragraph("runs_note"), "", "</details>", ""]
 
 

@@ -147,7 +147,8 @@ def cell_summary(runs: list[Run]) -> dict[str, Any]:
         "runs": [{"folder": r.path.name, "seed": r.seed, "epochs": r.epochs_run,
                   "commit": r.provenance["commit"], "machine": run_machine(r),
                   "reused_from": r.provenance.get("reused_from"),
-                  "resumes": run_resumes(r)} for r in done],
+                  "resumes": run_resumes(r),
+                  "retries": r.provenance.get("retries", [])} for r in done],
         "machines": sorted({run_machine(r) for r in done}),
     }
     out["reach"] = {}
