@@ -17,21 +17,31 @@ import os
 import signal
 import threading
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
+from run_fakes import install_fake_python
 
 from pccl_agent.research import experiments
 from pccl_agent.research.grids import METHODS, Grid, RunSpec
-from pccl_agent.research.ray_backend import SCRATCH, scratch_key
+from pccl_agent.research.ray_backend import (
+    SCRATCH,
+    _stage,
+    attempt,
+    pack,
+    rewrite_paths,
+    scratch_key,
+    unpack,
+)
 from pccl_agent.research.run_records import is_complete
 
 TINY = ("train.eval_goals=4", "train.checkpoint_every=1")
 GRID = Grid("paper-4ep", [RunSpec(f"dense/{m}", "dense", c, 0, 4, 2, TINY)
                           for m, c in METHODS.items()])
 KILLED = "dense-pccl-s0"
+SLOW = pytest.mark.slow
 ARGS = ["--seeds", "1", "--epochs", "4", "--eval-episodes", "4", "--records", ""]
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(400)]
 
 
 def _train_process(run_dir: Path) -> tuple[int, int] | None:
@@ -100,6 +110,8 @@ def _comparable(path: Path) -> dict:
     return data
 
 
+@SLOW
+@pytest.mark.timeout(500)  # it pays for the module's grids: ~3 min on a busy machine
 def test_both_backends_finish_and_report(grids: dict) -> None:
     assert grids["local"] == 0 and grids["ray"] == 0, grids["output"]
     for backend in ("local", "ray"):
@@ -109,6 +121,7 @@ def test_both_backends_finish_and_report(grids: dict) -> None:
         assert all(c["seeds"] == [0] for c in cells.values())
 
 
+@SLOW
 def test_the_ray_runs_are_the_local_runs(grids: dict) -> None:
     base = grids["base"]
     for spec in GRID.specs:
@@ -123,6 +136,7 @@ def test_the_ray_runs_are_the_local_runs(grids: dict) -> None:
         assert not (ray / "replay").exists()  # dropped once complete, as locally
 
 
+@SLOW
 def test_the_killed_worker_was_retried_resumed_and_reported(grids: dict) -> None:
     assert "worker" in grids["killed"], "the watcher found no run to kill"
     run = grids["base"] / "ray" / GRID.name / KILLED
@@ -144,6 +158,7 @@ def test_the_killed_worker_was_retried_resumed_and_reported(grids: dict) -> None
     assert not (Path("/tmp") / SCRATCH / scratch_key(run.parent) / KILLED).exists()
 
 
+@SLOW
 def test_a_finished_ray_grid_is_not_redone(grids: dict, ray_head: str,
                                            monkeypatch: pytest.MonkeyPatch,
                                            capsys: pytest.CaptureFixture) -> None:
@@ -167,3 +182,65 @@ def test_bad_addresses_are_refused_in_one_line(capsys: pytest.CaptureFixture,
     err = capsys.readouterr().err
     assert "no Ray cluster answers at 127.0.0.1:1" in err and len(err.splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+# -- one attempt's folder handling, without a cluster (the stand-in interpreter trains) --
+@pytest.fixture
+def fake_python(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    return install_fake_python(tmp_path, monkeypatch)
+
+
+SPEC = RunSpec("dense/pccl", "dense", "pccl", 0, 5, 5)
+
+
+@pytest.mark.timeout(60)
+def test_an_attempt_in_scratch_ships_the_folder_and_keeps_nothing(fake_python: Path,
+                                                                   tmp_path: Path) -> None:
+    scratch = tmp_path / "worker"
+    result = attempt(asdict(SPEC), "grid-key", 3, None, str(scratch), None)
+    assert result["failed"] is None and not result["lost"]
+    worked_in = scratch / SCRATCH / "grid-key" / SPEC.name
+    assert result["run_dir"] == str(worked_in) and not worked_in.exists()
+    here = tmp_path / "head" / "runs" / "paper-5ep" / SPEC.name
+    unpack(result["folder"], here)
+    rewrite_paths(here, result["run_dir"], str(here))
+    assert is_complete(here) and not (here / "replay").exists()
+    assert json.loads((here / "summary.json").read_text())["run_dir"] == str(here)
+    assert "provenance.json" in {p.name for p in here.iterdir()}
+    # the head's folder goes back out with the next attempt: it resumes, not restarts
+    (here / "summary.json").unlink()
+    again = attempt(asdict(SPEC), "grid-key", 3, pack(here), str(scratch), None)
+    unpack(again["folder"], tmp_path / "back")
+    assert "pccl_agent.apps.train --resume" in (tmp_path / "back" / "experiment.log").read_text()
+
+
+@pytest.mark.timeout(60)
+def test_an_attempt_on_a_shared_disk_writes_in_place(fake_python: Path,
+                                                     tmp_path: Path) -> None:
+    shared = tmp_path / "shared" / "paper-5ep" / SPEC.name
+    result = attempt(asdict(SPEC), "k", 3, None, str(tmp_path / "worker"), str(shared))
+    assert "folder" not in result and is_complete(shared)
+    assert not (tmp_path / "worker").exists()
+
+
+def test_a_dead_attempts_scratch_is_kept_unless_the_head_holds_more(tmp_path: Path) -> None:
+    staged = tmp_path / "scratch" / "run"
+    staged.mkdir(parents=True)
+    (staged / "experiment.log").write_text("the attempt that died\n")
+    _stage(staged, None)  # nothing from the head: resume what the dead attempt left
+    assert (staged / "experiment.log").exists()
+    head = tmp_path / "head"
+    head.mkdir()
+    (head / "summary.json").write_text("{}")  # the head's copy finished training
+    _stage(staged, pack(head))
+    assert (staged / "summary.json").exists() and not (staged / "experiment.log").exists()
+
+
+def test_paths_are_rewritten_as_each_file_spells_them(tmp_path: Path) -> None:
+    worker = 'C:\\tmp\\run "1"'
+    (tmp_path / "summary.json").write_text(json.dumps({"run_dir": worker}))
+    (tmp_path / "config.yaml").write_text("train:\n  run_dir: /w/run\n")
+    rewrite_paths(tmp_path, worker, "/head/run")
+    assert json.loads((tmp_path / "summary.json").read_text())["run_dir"] == "/head/run"
+    rewrite_paths(tmp_path, "/w/run", "/head/run")
+    assert "run_dir: /head/run" in (tmp_path / "config.yaml").read_text()

@@ -1,6 +1,6 @@
 """The local scheduler's rules, fast: what it skips, resumes, retries and reports.
 
-The runs' processes are a stand-in interpreter (``FAKE_PYTHON``) that answers the real
+The runs' processes are a stand-in interpreter (``run_fakes.FAKE_PYTHON``) that answers the real
 ``commands_for`` command lines in a fraction of a second: ``train`` writes a checkpoint, a
 replay folder and its summary (or dies as the run folder's ``behave`` file says), ``evaluate``
 writes its JSON. Everything else, ``commands_for``, ``_Job``, ``LocalBackend`` and
@@ -10,50 +10,20 @@ writes its JSON. Everything else, ``commands_for``, ``_Job``, ``LocalBackend`` a
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
+from run_fakes import install_fake_python
 
-from pccl_agent.research import scheduler
 from pccl_agent.research.grids import Grid, RunSpec
 from pccl_agent.research.run_records import is_complete
 from pccl_agent.research.scheduler import LocalBackend, RunOutcome, note_retries, run_grid
-
-FAKE_PYTHON = f"""#!{sys.executable}
-import json, os, signal, sys
-from pathlib import Path
-module, args = sys.argv[2], sys.argv[3:]
-def value(flag):
-    return args[args.index(flag) + 1] if flag in args else None
-if module == "pccl_agent.apps.train":
-    run = Path(value("--run-dir") or value("--resume"))
-    run.mkdir(parents=True, exist_ok=True)
-    behave = run / "behave"
-    mode = behave.read_text().strip() if behave.exists() else ""
-    (run / "checkpoint.pt").write_text("epoch 1")
-    (run / "replay").mkdir(exist_ok=True)
-    if mode == "die-once":
-        behave.unlink()
-        os.kill(os.getpid(), signal.SIGKILL)
-    if mode == "die-always":
-        os.kill(os.getpid(), signal.SIGKILL)
-    if mode == "fail":
-        sys.exit(3)
-    (run / "summary.json").write_text(json.dumps({{"final_eval_success": 0.5}}))
-else:
-    Path(value("--json")).write_text(json.dumps({{"episodes": int(value("--episodes"))}}))
-"""
 
 
 @pytest.fixture
 def fake_python(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """Make ``commands_for`` start the stand-in interpreter instead of this Python."""
-    path = tmp_path / "fake-python"
-    path.write_text(FAKE_PYTHON)
-    path.chmod(0o755)
-    monkeypatch.setattr(scheduler.sys, "executable", str(path))
-    return path
+    return install_fake_python(tmp_path, monkeypatch)
 
 
 def _grid(*names: str) -> Grid:
