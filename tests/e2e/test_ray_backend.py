@@ -181,6 +181,11 @@ def test_bad_addresses_are_refused_in_one_line(capsys: pytest.CaptureFixture,
     assert experiments.main(["--backend", "ray", "--address", "127.0.0.1:1", *safe]) == 3
     err = capsys.readouterr().err
     assert "no Ray cluster answers at 127.0.0.1:1" in err and len(err.splitlines()) == 1
+    assert experiments.main(["--backend", "ray", "--runtime-env", str(tmp_path / "no.yaml"),
+                             *safe]) == 2
+    assert "No such file" in capsys.readouterr().err
+    assert experiments.main(["--backend", "ray", "--shared-root", "rel/path", *safe]) == 2
+    assert "--shared-root must be an absolute path" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
 
 

@@ -105,8 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "%(default)s)")
     p.add_argument("--report", default="docs/results", metavar="DIR",
                    help="write the report here when done ('' for none)")
-    p.add_argument("--retries", type=int, default=RETRIES,
-                   help="attempts again for a run whose process or Ray worker died, each "
+    p.add_argument("--retries", type=int, default=RETRIES, metavar="N",
+                   help="more attempts for a run whose process or Ray worker dies, each "
                         "resuming from its checkpoint (default %(default)s)")
     add_ray_arguments(p)
     return p
@@ -203,8 +203,15 @@ def _run(argv: list[str] | None) -> int:
         backend, status = _ray_backend(args, root, grid.name)
         if backend is None:
             return status
-    failures = run_grid(grid, root, args.jobs, args.eval_episodes, reuse=not args.no_reuse,
-                        records=records, backend=backend, retries=args.retries)
+    try:
+        failures = run_grid(grid, root, args.jobs, args.eval_episodes,
+                            reuse=not args.no_reuse, records=records, backend=backend,
+                            retries=args.retries)
+    finally:
+        if backend is not None:
+            from pccl_agent.research.ray_backend import disconnect
+
+            disconnect()
     for failure in failures:
         print(f"experiments: FAILED {failure}", file=sys.stderr)
     if args.report:
