@@ -72,9 +72,17 @@ def connect(address: str | None, num_cpus: int, runtime_env: dict[str, Any] | No
     try:
         ray.init(address=address, **options)
     except (ConnectionError, RuntimeError, ValueError) as exc:
+        hint = "" if os.environ.get("RAY_AUTH_MODE") else \
+            " (a head with token authentication, Ray's default, also needs RAY_AUTH_MODE=token " \
+            "and its ~/.ray/auth_token here: docs/cluster.md)"
         raise ClusterError(f"cannot join the Ray cluster at {address}: "
-                           f"{' '.join(str(exc).split())[:300]}") from exc
+                           f"{' '.join(str(exc).split())[:300]}{hint}") from exc
     return f"the Ray cluster at {address} ({_cpus()} CPUs)"
+
+
+def disconnect() -> None:
+    """Leave the cluster (and end a local Ray this process started)."""
+    ray.shutdown()
 
 
 def _cpus() -> int:
@@ -195,6 +203,12 @@ def attempt(spec_fields: dict[str, Any], key: str, eval_episodes: int,
     return result
 
 
+def scratch_key(out: Path) -> str:
+    """The name of a grid's scratch folder on the workers: this machine and the grid's
+    folder here, so two grids (or two heads) never share one."""
+    return hashlib.sha1(f"{socket.gethostname()}:{out.resolve()}".encode()).hexdigest()[:12]
+
+
 class RayBackend:
     """``scheduler.GridBackend`` on Ray: one task per run, ``cpus_per_run`` CPUs each, as
     many at once as the cluster has CPUs for (workers that join later are used too).
@@ -217,8 +231,7 @@ class RayBackend:
         """
         self.out, self.cpus, self.scratch = out, cpus_per_run, scratch
         self.shared = None if shared_root is None else shared_root / out.name
-        self.key = hashlib.sha1(f"{socket.gethostname()}:{out.resolve()}".encode()
-                                ).hexdigest()[:12]
+        self.key = scratch_key(out)
         self.remote = ray.remote(attempt).options(num_cpus=cpus_per_run, max_retries=0)
         self.tasks: dict[ray.ObjectRef, tuple[RunSpec, Path]] = {}
 
