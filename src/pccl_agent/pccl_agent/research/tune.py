@@ -283,7 +283,7 @@ def _run(argv: list[str] | None) -> int:
     from ray.tune.schedulers import ASHAScheduler
     from ray.tune.search.optuna import OptunaSearch
 
-    from pccl_agent.research.ray_backend import ClusterError, connect
+    from pccl_agent.research.ray_backend import ClusterError, connect, disconnect
 
     try:
         cluster = connect(args.address, args.jobs, env or None)
@@ -310,9 +310,12 @@ def _run(argv: list[str] | None) -> int:
         run_config=tune.RunConfig(name=name, storage_path=str(Path(args.root).resolve()),
                                   verbose=1))
     t0 = time.monotonic()
-    results = tuner.fit()
-    search = summarize(results, args, name, space, eval_every, grace, cluster,
-                       time.monotonic() - t0)
+    try:
+        results = tuner.fit()
+        search = summarize(results, args, name, space, eval_every, grace, cluster,
+                           time.monotonic() - t0)
+    finally:
+        disconnect()
     return write_search(search, args, base)
 
 
