@@ -35,9 +35,10 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def ray_head() -> Iterator[str]:
-    """The address ('127.0.0.1:PORT') of a 2-CPU Ray head on this machine."""
+    """The address ('127.0.0.1:PORT') of a 2-CPU Ray head on this machine, for one test
+    module: no idle Ray is left beside the timing-sensitive tests of other modules."""
     port = _free_port()
     temp = tempfile.mkdtemp(prefix="r", dir="/tmp")
     log = Path(temp) / "head.log"
