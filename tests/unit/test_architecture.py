@@ -171,3 +171,16 @@ def test_no_module_over_600_lines() -> None:
     long = {m: n for m, p in module_files().items()
             if (n := len(p.read_text().splitlines())) > 600}
     assert long == {}
+
+
+def test_only_the_research_tooling_imports_ray() -> None:
+    """Ray (and Tune, Optuna) serve the grids and searches; a runtime module that needed
+    them would make every install of the stack carry a cluster framework."""
+    users = set()
+    for module, path in module_files().items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n.split(".")[0] in ("ray", "optuna") for n in names):
+                users.add(module)
+    assert users and all(m.startswith("pccl_agent.research.") for m in users), users
