@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -72,3 +73,4 @@ def ray_head() -> Iterator[str]:
                 break
             with contextlib.suppress(subprocess.TimeoutExpired):
                 head.wait(5)  # a drained head takes ~20 s more: not worth it
+        shutil.rmtree(temp, ignore_errors=True)  # the head's sessions and logs
