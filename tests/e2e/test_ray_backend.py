@@ -205,7 +205,7 @@ def test_an_attempt_in_scratch_ships_the_folder_and_keeps_nothing(fake_python: P
     result = attempt(asdict(SPEC), "grid-key", 3, None, str(scratch), None)
     assert result["failed"] is None and not result["lost"]
     worked_in = scratch / SCRATCH / "grid-key" / SPEC.name
-    assert result["run_dir"] == str(worked_in) and not worked_in.exists()
+    assert result["run_dir"] == str(worked_in) and not worked_in.parent.exists()
     here = tmp_path / "head" / "runs" / "paper-5ep" / SPEC.name
     unpack(result["folder"], here)
     rewrite_paths(here, result["run_dir"], str(here))

@@ -17,6 +17,7 @@ on a worker reads exactly as one trained here.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import hashlib
 import io
@@ -200,6 +201,8 @@ def attempt(spec_fields: dict[str, Any], key: str, eval_episodes: int,
     if shared_dir is None:
         result["folder"] = pack(run_dir)
         shutil.rmtree(run_dir)  # the head holds it now; a retry starts from the head's copy
+        with contextlib.suppress(OSError):  # the grid's folder, once its last run is gone
+            run_dir.parent.rmdir()
     return result
 
 
