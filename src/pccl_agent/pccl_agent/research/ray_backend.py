@@ -66,7 +66,7 @@ def connect(address: str | None, num_cpus: int, runtime_env: dict[str, Any] | No
     if address != "auto":
         host, _, port = address.removeprefix("ray://").rpartition(":")
         try:
-            socket.create_connection((host, int(port)), timeout=probe_s).close()
+            socket.create_connection((host.strip("[]"), int(port)), timeout=probe_s).close()
         except OSError as exc:
             raise ClusterError(f"no Ray cluster answers at {address} ({exc.strerror or exc}); "
                                f"start one with `ray start --head --port {port}`") from exc
