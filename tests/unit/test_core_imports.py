@@ -64,6 +64,10 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.research.recipes",
     "pccl_agent.research.run_records",
     "pccl_agent.research.dls_baseline",
+    "pccl_agent.research.ray_options",
+    "pccl_agent.research.search_report",
+    "pccl_agent.research.ray_backend",  # Ray, not MuJoCo or ROS: runs go to the workers
+    "pccl_agent.research.tune",
     "pccl_agent.training.machine",
     "pccl_agent.transports.affinity",
     "pccl_agent.transports.inprocess",  # the door to the simulator: MuJoCo loads on first use
