@@ -31,15 +31,16 @@ from pccl_agent.research.recipes import ABLATIONS
 DEFAULT_ROW = ("precise-gain-0.25+log-reward+planar-wrist+arms-10+hidden-256x256+batch-256x32"
                "+jacobian-step")
 
-PHASES: tuple[tuple[str, str, str, str | None], ...] = (
-    # (label, file suffix, function, only when called from this function, or None)
+PHASES: tuple[tuple[str, str, str, tuple[str, ...] | None], ...] = (
+    # (label, file suffix, function, only when called from these functions, or None)
     ("rollouts", "training/trainer.py", "_training_episodes", None),
     ("  policy forward passes (also in evaluations)", "algos/ddpg.py", "act", None),
     ("  arm steps, batched (also in evaluations)", "pccl_sim_bridge/arm_batch.py", "step",
      None),
     ("  arm steps, one arm (also in evaluations)", "pccl_sim_bridge/inproc_arm.py", "step",
      None),
-    ("  observations (also in evaluations)", "task/reach.py", "observation", "run_episodes"),
+    ("  observations (also in evaluations)", "task/reach.py", "observation",
+     ("run_episodes", "reach_steps")),
     ("replay writes", "replay/buffer.py", "add_batch", None),
     ("updates", "algos/ddpg.py", "train", None),
     ("  replay sampling + observations", "training/trainer.py", "_sample", None),
@@ -49,17 +50,19 @@ PHASES: tuple[tuple[str, str, str, str | None], ...] = (
 )
 
 
-def cumulative(stats: pstats.Stats, suffix: str, name: str, caller: str | None) -> float:
+def cumulative(stats: pstats.Stats, suffix: str, name: str,
+               callers_of_interest: tuple[str, ...] | None) -> float:
     """Cumulative seconds of the function ``name`` in a file ending ``suffix`` (summed over
-    matches), counting only calls from ``caller`` when given."""
+    matches), counting only calls from ``callers_of_interest`` when given."""
     total = 0.0
     for (path, _line, func), (_cc, _nc, _tt, ct, callers) in stats.stats.items():
         if func != name or not path.endswith(suffix):
             continue
-        if caller is None:
+        if callers_of_interest is None:
             total += ct
         else:
-            total += sum(c[3] for (_p, _l, f), c in callers.items() if f == caller)
+            total += sum(c[3] for (_p, _l, f), c in callers.items()
+                         if f in callers_of_interest)
     return total
 
 
