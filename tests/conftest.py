@@ -17,6 +17,10 @@ from pathlib import Path
 import pytest
 from hypothesis import settings
 
+# The Ray head fixture (``ray_head``) for the Ray tests: a plugin module, not a second
+# conftest.py, which would shadow this one for ``from conftest import next_domain_id``.
+pytest_plugins = ["ray_cluster"]
+
 # Property tests draw the same examples on every run ("ci", the default), so a landing is
 # never blocked by an input a previous run did not try; HYPOTHESIS_PROFILE=explore draws
 # new ones (how the gamma = 0 gap of DDPGConfig.validate was found).

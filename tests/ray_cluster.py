@@ -1,5 +1,10 @@
 """A Ray cluster for the end-to-end tests that need one, started and ended by the tests.
 
+Loaded by the root conftest as a plugin (``pytest_plugins``), so before any test module
+imports Ray: a plugin module, not a conftest.py of its own folder, because the tests import
+the root conftest by name (``from conftest import next_domain_id``) and a second conftest.py
+would shadow it.
+
 ``ray start --head --block`` in a session of its own: the head and its workers are this
 fixture's processes only, ended by signalling that session (never ``ray stop``, which
 would end every Ray on the machine). A short temp dir keeps Ray's socket paths legal.
@@ -25,8 +30,8 @@ from pathlib import Path
 import pytest
 
 LOOPBACK_RAY = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_AUTH_MODE": "disabled"}
-# Ray reads these when it is first imported, which a test module may do at collection:
-# set here, before any test module of this folder is imported. They change nothing but Ray.
+# Ray reads these when it is first imported, which a test module may do at collection: set
+# here, when pytest starts. They change nothing but Ray.
 os.environ.update(LOOPBACK_RAY)
 
 
