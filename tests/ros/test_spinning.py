@@ -94,7 +94,12 @@ RUN_NODE = textwrap.dedent("""
             print("propagated", exc, "ok_after", rclpy.ok())
     else:
         def ready(node, executor):
-            print("spinning", flush=True)
+            # said from inside the spin: the signal then lands on a spinning node (a SIGINT
+            # between building the executor and spinning it is another case: see run_node)
+            def once():
+                timer.cancel()
+                print("spinning", flush=True)
+            timer = node.create_timer(0.01, once)
         print("rc", run_node("demo", [], make(), (ValueError,), before_spin=ready))
         print("destroyed", len(destroyed), "ok_after", rclpy.ok(), flush=True)
 """)

@@ -26,6 +26,7 @@ import json
 import os
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -310,12 +311,18 @@ def _run(argv: list[str] | None) -> int:
         run_config=tune.RunConfig(name=name, storage_path=str(Path(args.root).resolve()),
                                   verbose=1))
     t0 = time.monotonic()
+    # Ray Tune installs its own SIGINT/SIGTERM handlers for the search and leaves them
+    # behind; put back what the caller had, so Ctrl-C means the same after a search as before.
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         results = tuner.fit()
         search = summarize(results, args, name, space, eval_every, grace, cluster,
                            time.monotonic() - t0)
     finally:
         disconnect()
+        for sig, handler in handlers.items():
+            if handler is not None:
+                signal.signal(sig, handler)
     return write_search(search, args, base)
 
 
