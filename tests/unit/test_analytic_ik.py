@@ -21,8 +21,10 @@ from pccl_msgs_py.contract import JOINT_NAMES, POSITION_LIMITS
 from pccl_sim_bridge.analytic_ik import (
     DH_D,
     fk_dh,
+    ik_branches,
     ik_solutions,
     ik_within_limits,
+    nearest_ik_within_limits,
     quat_xyzw_to_matrix,
     wrap_to_pi,
 )
@@ -253,3 +255,59 @@ def test_bad_reference_or_limits_raise(nearest_to: np.ndarray | None, limits: np
                                        match: str) -> None:
     with pytest.raises(ValueError, match=match):
         ik_within_limits(GOOD_POS, GOOD_QUAT, nearest_to=nearest_to, limits=limits)
+
+
+# -- the batched form ----------------------------------------------------------------------
+def poses_of(kin: UR5eKinematics, q: np.ndarray) -> np.ndarray:
+    """tool0 poses (n, 4, 4) of joint vectors q (n, 6), by Pinocchio."""
+    out = np.tile(np.eye(4), (len(q), 1, 1))
+    for i, pose in enumerate(map(kin.fk, q)):
+        out[i, :3, :3] = quat_xyzw_to_matrix(pose.quat_xyzw)
+        out[i, :3, 3] = pose.position
+    return out
+
+
+def test_batched_branches_are_the_single_pose_solutions(kin: UR5eKinematics) -> None:
+    """ik_branches over a batch gives, pose by pose, exactly ik_solutions' rows (before
+    double roots are merged), in the same order."""
+    q = random_q(200, seed=11)
+    poses = poses_of(kin, q)
+    branches, exists = ik_branches(poses, np.zeros(len(q)))
+    assert branches.shape == (200, 8, 6) and exists.shape == (200, 8)
+    for i in range(len(q)):
+        pose = kin.fk(q[i])
+        single = ik_solutions(pose.position, pose.quat_xyzw)
+        mine = branches[i][exists[i]]
+        assert len(mine) >= len(single) > 0
+        for row in single:  # every single-pose solution is a branch of the batch
+            assert np.min(np.abs(wrap_to_pi(mine - row)).max(axis=1)) < 1e-12
+
+
+def test_batched_nearest_is_the_single_pose_nearest(kin: UR5eKinematics) -> None:
+    q = random_q(200, seed=12)
+    reference = random_q(200, seed=13)
+    target, found = nearest_ik_within_limits(poses_of(kin, q), reference)
+    assert found.all()
+    for i in range(len(q)):
+        pose = kin.fk(q[i])
+        single = ik_within_limits(pose.position, pose.quat_xyzw, nearest_to=reference[i])
+        np.testing.assert_allclose(target[i], single[0], atol=1e-12)
+    assert_within(target)
+
+
+def test_batched_nearest_of_the_arms_own_pose_is_where_it_is(kin: UR5eKinematics) -> None:
+    """Seen from its own joints, a pose's nearest solution is those joints: a reached goal
+    asks for no motion."""
+    q = random_q(100, seed=14)
+    target, found = nearest_ik_within_limits(poses_of(kin, q), q)
+    assert found.all()
+    np.testing.assert_allclose(target, q, atol=1e-7)
+
+
+def test_batched_nearest_of_an_unreachable_pose_is_the_reference() -> None:
+    far = np.eye(4)
+    far[:3, 3] = [3.0, 0.0, 0.5]
+    reference = np.array([[0.1, -1.2, 1.3, -1.5, -1.6, 0.2]])
+    target, found = nearest_ik_within_limits(far[None], reference)
+    assert not found[0]
+    np.testing.assert_array_equal(target, reference)

@@ -8,7 +8,7 @@ import pytest
 from pccl_agent.research import dls_baseline
 from pccl_agent.research.dls_baseline import (
     ANY_POSE_ROW,
-    DLSPolicy,
+    ModelPolicy,
     evaluate_seed,
     parse_seeds,
     row_config,
@@ -34,7 +34,7 @@ def test_the_any_pose_row_frees_all_six_joints() -> None:
 def test_the_controller_closes_a_small_error_through_the_task() -> None:
     """One step of the controller's action, through the task's own increments, shrinks a
     2 cm / 0.05 rad error on the kinematic model (the action means what the task says)."""
-    policy = DLSPolicy(row_config(ANY_POSE_ROW, seed=0), damping=0.05)
+    policy = ModelPolicy(row_config(ANY_POSE_ROW, seed=0), damping=0.05)
     task, kin = policy.task, UR5eKinematics()
     q = np.array([0.4, -1.3, 1.4, -1.6, -1.4, 0.2])
     goal = kin.fk(q + np.array([0.02, -0.02, 0.03, 0.02, -0.03, 0.04]))
@@ -64,3 +64,16 @@ def test_bad_arguments_exit_with_the_usage_code(capsys: pytest.CaptureFixture) -
     assert "bad seed list" in capsys.readouterr().err
     assert dls_baseline.main(["--row", "no-such-row"]) == 2
     assert "unknown row" in capsys.readouterr().err
+
+
+def test_the_ik_controller_reaches_every_goal_on_the_kinematic_arm() -> None:
+    """The closed-form reference solves every any-pose goal it is given (the damped step
+    stalls on about a fifth of them)."""
+    out = evaluate_seed(ANY_POSE_ROW, 0, episodes=6, damping=0.05, ladder=[0.01],
+                        controller="ik")
+    assert out["kinematic"][0]["successes"] == 6
+
+
+def test_an_unknown_controller_is_refused() -> None:
+    with pytest.raises(ValueError, match="controller must be one of"):
+        ModelPolicy(row_config(ANY_POSE_ROW, seed=0), damping=0.05, controller="rrt")

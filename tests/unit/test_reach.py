@@ -430,3 +430,59 @@ def test_with_the_wrist_coupled_the_step_leaves_wrist_1_to_the_coupling() -> Non
     d_pos, d_orient = task.distances(np.concatenate([pose.position, pose.quat_xyzw]),
                                      desired7)
     assert d_pos < 1e-3 and d_orient < 1e-3
+
+
+# -- the step to the goal's nearest IK solution as an input --------------------------------
+def ik_task(**fields: object) -> ReachTask:
+    return ReachTask(TaskConfig(wrist_coupling=False, ik_step_features=True, **fields))
+
+
+def test_ik_step_features_add_six_inputs_and_the_per_step_path_is_the_batch_path() -> None:
+    plain = ReachTask(TaskConfig(wrist_coupling=False))
+    task = ik_task()
+    assert task.obs_dim == plain.obs_dim + 6
+    both = ik_task(jacobian_step_features=True)
+    assert both.obs_dim == plain.obs_dim + 12
+    rng = np.random.default_rng(6)
+    kin = UR5eKinematics()
+    joints = rng.uniform(-3, 3, (40, 6))
+    goal_joints = rng.uniform(-3, 3, (40, 6))
+    tools = np.array([np.concatenate([p.position, p.quat_xyzw]) for p in map(kin.fk, joints)])
+    goals = np.array([np.concatenate([p.position, p.quat_xyzw])
+                      for p in map(kin.fk, goal_joints)])
+    states = np.concatenate([task.encode_pose(tools), joints], 1)
+    batch = task.observation(states, task.encode_pose(goals), np.full(40, 0.02))
+    assert np.all(np.abs(batch[:, -6:]) <= 1.0) and np.any(batch[:, -6:] != 0.0)
+    for i in range(40):
+        np.testing.assert_allclose(task.observation(states[i], task.encode_pose(goals[i]),
+                                                    0.02), batch[i], atol=1e-9)
+
+
+def test_ik_step_is_zero_at_the_goal_and_reaches_a_far_goal() -> None:
+    """Taken as the action, the input reaches a goal the damped local step cannot (wrist_3
+    turned by 3 rad, wrist_2 flipped sign, a quarter turn of the base) to 0.1 mm / 0.1 mrad
+    on the kinematic model, and is zero once there."""
+    task = ik_task()
+    kin = UR5eKinematics()
+    start = np.array(PAPER_INITIAL_POSE)
+    goal_joints = start + np.array([1.6, -0.3, 0.4, 0.5, -2.8, 3.0])
+    goal_pose = kin.fk(goal_joints)
+    desired7 = np.concatenate([goal_pose.position, goal_pose.quat_xyzw])
+    goal_vec = task.encode_pose(desired7)
+    q = start.copy()
+    for _ in range(12):
+        pose = kin.fk(q)
+        tool7 = np.concatenate([pose.position, pose.quat_xyzw])
+        action = task.ik_step(np.concatenate([task.encode_pose(tool7), q]), goal_vec)
+        q = q + task.action_to_increment(action, q, tool7, desired7)
+    pose = kin.fk(q)
+    tool7 = np.concatenate([pose.position, pose.quat_xyzw])
+    d_pos, d_orient = task.distances(tool7, desired7)
+    assert d_pos < 1e-4 and d_orient < 1e-4
+    state = np.concatenate([task.encode_pose(tool7), q])
+    np.testing.assert_allclose(task.ik_step(state, goal_vec), 0.0, atol=1e-6)
+
+
+def test_ik_step_features_need_the_free_wrist() -> None:
+    with pytest.raises(ValueError, match="ik_step_features needs wrist_coupling false"):
+        TaskConfig(wrist_coupling=True, ik_step_features=True).validate()

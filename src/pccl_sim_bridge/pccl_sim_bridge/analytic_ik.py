@@ -138,10 +138,12 @@ def _clip_unit(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _pose_residual(q: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Per-solution max of position error (m) and rotation-matrix error norm, (k,)."""
+    """Per-solution max of position error (m) and rotation-matrix error norm: q (..., k, 6)
+    against poses (..., 4, 4), giving (..., k)."""
     t = fk_dh(q)
-    pos_err = np.linalg.norm(t[:, :3, 3] - pose[:3, 3], axis=-1)
-    rot_err = np.linalg.norm(t[:, :3, :3] - pose[:3, :3], axis=(-2, -1))
+    pose = np.asarray(pose)[..., None, :, :]
+    pos_err = np.linalg.norm(t[..., :3, 3] - pose[..., :3, 3], axis=-1)
+    rot_err = np.linalg.norm(t[..., :3, :3] - pose[..., :3, :3], axis=(-2, -1))
     return np.maximum(pos_err, rot_err)
 
 
@@ -169,62 +171,77 @@ def ik_solutions(position: np.ndarray, quat_xyzw: np.ndarray, *,
     Raises ValueError for a non-finite input, a wrong shape or a non-unit quaternion.
     """
     pose_bl = _validated_pose(position, quat_xyzw)
+    q, ok = ik_branches(pose_bl[None], np.array([wrist_3_if_singular], dtype=np.float64))
+    return _unique_mod_2pi(q[0][ok[0]])
+
+
+def ik_branches(poses_bl: np.ndarray, wrist_3_if_singular: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The eight closed-form branches for a batch of tool0 poses: joints (B, 8, 6), each in
+    (-pi, pi], and a mask (B, 8) of the branches that exist and reach their pose.
+
+    ``poses_bl`` (B, 4, 4) are tool0 in ``base_link`` (not checked: ``ik_solutions`` is the
+    checked single-pose entry); ``wrist_3_if_singular`` (B,) is wrist_3 where the wrist is
+    singular. Batched so that a learner can ask for thousands of goals at once (the
+    ``task.ik_step_features`` input); double roots are not merged here.
+    """
+    poses_bl = np.asarray(poses_bl, dtype=np.float64)
+    batch = poses_bl.shape[0]
     # Into the DH frames, where the closed form is written: T06 = B^-1 T_bl E^-1.
-    t06 = _rigid_inverse(BASE_LINK_FROM_DH_BASE) @ pose_bl @ _rigid_inverse(TOOL0_FROM_DH_FLANGE)
-    rot06, p06 = t06[:3, :3], t06[:3, 3]
+    t06 = _rigid_inverse(BASE_LINK_FROM_DH_BASE) @ poses_bl @ _rigid_inverse(TOOL0_FROM_DH_FLANGE)
+    rot06, p06 = t06[:, :3, :3], t06[:, :3, 3]
     d1, a2, a3, d4, _, d6 = DH_D[0], DH_A[1], DH_A[2], DH_D[3], DH_D[4], DH_D[5]
 
     # 1. shoulder_pan. The wrist centre p05 (frame-5 origin, d6 back along the tool z axis)
     #    lies d4 off the arm plane: p05 . z1 = d4 with z1 = (sin q1, -cos q1, 0), i.e.
     #    r sin(q1 - psi) = d4. r < d4 (incl. the centre on the shoulder axis, r = 0) is out of
     #    reach; r = d4 is a double root.
-    p05 = p06 - d6 * rot06[:, 2]
-    r = math.hypot(p05[0], p05[1])
-    if r < d4 * (1.0 - ROUNDING_TOL):
-        return np.zeros((0, NUM_JOINTS))
-    psi = math.atan2(p05[1], p05[0])
-    phi = math.atan2(d4, math.sqrt(max(r * r - d4 * d4, 0.0)))  # asin(d4 / r), clipped
-    q1 = np.array([psi + phi, psi + math.pi - phi])  # (2,)
+    p05 = p06 - d6 * rot06[:, :, 2]
+    r = np.hypot(p05[:, 0], p05[:, 1])
+    reachable = r >= d4 * (1.0 - ROUNDING_TOL)
+    psi = np.arctan2(p05[:, 1], p05[:, 0])
+    phi = np.arctan2(d4, np.sqrt(np.maximum(r * r - d4 * d4, 0.0)))  # asin(d4 / r), clipped
+    q1 = np.stack([psi + phi, psi + math.pi - phi], axis=-1)  # (B, 2)
 
     # 2. wrist_2. z1 seen from frame 6 is v = R06^T z1 = (s5 c6, -s5 s6, c5): two signs per
     #    shoulder branch. atan2(|v_xy|, v_z), not acos(v_z): acos loses half the digits near
     #    q5 = 0 (a 1e-16 rounding of v_z becomes a 1.5e-8 rad error, measured as 3e-8 m).
-    z1 = np.stack([np.sin(q1), -np.cos(q1), np.zeros(2)], axis=-1)  # (2, 3)
-    v = z1 @ rot06  # (2, 3): rows are R06^T z1
-    q5_abs = np.arctan2(np.hypot(v[:, 0], v[:, 1]), v[:, 2])
-    q1 = np.repeat(q1, 2)  # (4,) branches: (q1 +/-, q5 +/-)
-    q5 = np.stack([q5_abs, -q5_abs], axis=-1).reshape(-1)
-    v = np.repeat(v, 2, axis=0)
+    z1 = np.stack([np.sin(q1), -np.cos(q1), np.zeros_like(q1)], axis=-1)  # (B, 2, 3)
+    v = z1 @ rot06  # (B, 2, 3): rows are R06^T z1
+    q5_abs = np.arctan2(np.hypot(v[..., 0], v[..., 1]), v[..., 2])
+    q1 = np.repeat(q1, 2, axis=1)  # (B, 4) branches: (q1 +/-, q5 +/-)
+    q5 = np.stack([q5_abs, -q5_abs], axis=-1).reshape(batch, 4)
+    v = np.repeat(v, 2, axis=1)
 
     # 3. wrist_3 from v's x, y (divided by sin q5, sign kept). At the wrist singularity it is
     #    free: take the caller's value, and wrist_1 (step 5) takes up the rest.
     s5 = np.sin(q5)
     singular = np.abs(s5) < SINGULAR_SIN_TOL
     sign5 = np.where(s5 < 0.0, -1.0, 1.0)
-    q6 = np.where(singular, wrist_3_if_singular,
-                  np.arctan2(-v[:, 1] * sign5, v[:, 0] * sign5))
+    q6 = np.where(singular, np.asarray(wrist_3_if_singular, dtype=np.float64)[:, None],
+                  np.arctan2(-v[..., 1] * sign5, v[..., 0] * sign5))
 
     # 4. shoulder_lift and elbow: T14 = A1^-1 T06 (A5 A6)^-1 holds joints 2..4 only, a planar
     #    two-link arm in frame 1's x-y plane: p14 = (a2 c2 + a3 c23, a2 s2 + a3 s23, d4).
     a1 = dh_link_transforms(q1, 0.0, d1, DH_ALPHA[0])
     a56 = dh_link_transforms(q5, 0.0, DH_D[4], DH_ALPHA[4]) @ dh_link_transforms(q6, 0.0, d6, 0.0)
-    t14 = _rigid_inverse(a1) @ t06 @ _rigid_inverse(a56)  # (4, 4, 4)
-    px, py = t14[:, 0, 3], t14[:, 1, 3]
+    t14 = _rigid_inverse(a1) @ t06[:, None] @ _rigid_inverse(a56)  # (B, 4, 4, 4)
+    px, py = t14[..., 0, 3], t14[..., 1, 3]
     c3, elbow_ok = _clip_unit((px**2 + py**2 - a2**2 - a3**2) / (2.0 * a2 * a3))
     q3_abs = np.arccos(c3)
-    q3 = np.stack([q3_abs, -q3_abs], axis=-1).reshape(-1)  # (8,)
-    q1, q5, q6, px, py = (np.repeat(x, 2) for x in (q1, q5, q6, px, py))
-    rot14 = np.repeat(t14[:, :3, :3], 2, axis=0)
-    elbow_ok = np.repeat(elbow_ok, 2)
+    q3 = np.stack([q3_abs, -q3_abs], axis=-1).reshape(batch, 8)
+    q1, q5, q6, px, py = (np.repeat(x, 2, axis=1) for x in (q1, q5, q6, px, py))
+    rot14 = np.repeat(t14[..., :3, :3], 2, axis=1)
+    elbow_ok = np.repeat(elbow_ok, 2, axis=1)
     q2 = np.arctan2(py, px) - np.arctan2(a3 * np.sin(q3), a2 + a3 * np.cos(q3))
 
     # 5. wrist_1: R14 = Rz(q2 + q3 + q4) Rx(pi/2), so its first column gives the sum.
-    q234 = np.arctan2(rot14[:, 1, 0], rot14[:, 0, 0])
+    q234 = np.arctan2(rot14[..., 1, 0], rot14[..., 0, 0])
     q4 = q234 - q2 - q3
 
-    q = wrap_to_pi(np.stack([q1, q2, q3, q4, q5, q6], axis=-1))[elbow_ok]
-    q = q[_pose_residual(q, pose_bl) <= RESIDUAL_TOL]
-    return _unique_mod_2pi(q)
+    q = wrap_to_pi(np.stack([q1, q2, q3, q4, q5, q6], axis=-1))
+    ok = elbow_ok & reachable[:, None] & (_pose_residual(q, poses_bl) <= RESIDUAL_TOL)
+    return q, ok
 
 
 def _representatives(q: np.ndarray, limits: np.ndarray) -> np.ndarray:
@@ -260,14 +277,43 @@ def ik_within_limits(position: np.ndarray, quat_xyzw: np.ndarray,
                              f"got shape {ref.shape}: {ref.tolist()}")
     wrist_3 = float(wrap_to_pi(ref[5]))
     q = ik_solutions(position, quat_xyzw, wrist_3_if_singular=wrist_3)
-    cands = _representatives(q, limits)  # (k, 6, n_shift)
-    lo, hi = limits[:, 0, None], limits[:, 1, None]
-    fits = (cands >= lo - LIMIT_TOL) & (cands <= hi + LIMIT_TOL)
-    dist = np.where(fits, np.abs(cands - ref[:, None]), np.inf)
-    best = np.argmin(dist, axis=-1)  # (k, 6)
-    chosen = np.take_along_axis(cands, best[..., None], axis=-1)[..., 0]
-    keep = np.isfinite(np.take_along_axis(dist, best[..., None], axis=-1)[..., 0]).all(axis=1)
-    chosen = np.clip(chosen[keep], limits[:, 0], limits[:, 1])
+    chosen, keep = _nearest_representatives(q, ref, limits)
+    chosen = chosen[keep]
     if nearest_to is not None:
         chosen = chosen[np.argsort(np.abs(chosen - ref).max(axis=1), kind="stable")]
     return chosen
+
+
+def nearest_ik_within_limits(poses_bl: np.ndarray, nearest_to: np.ndarray,
+                             limits: np.ndarray = POSITION_LIMITS
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """For each of B tool0 poses (B, 4, 4), the in-limit IK solution (B, 6) nearest its
+    reference joints ``nearest_to`` (B, 6) (max joint distance, each joint the 2pi-turn
+    nearest), and a mask (B,) of the poses that have one; where none, the reference itself.
+
+    The batched form of ``ik_within_limits(...)[0]``: what a goal is in joint space, seen
+    from where the arm is now. Inputs are not checked (the learner's own poses).
+    """
+    nearest_to = np.asarray(nearest_to, dtype=np.float64)
+    q, exists = ik_branches(poses_bl, wrap_to_pi(nearest_to[:, 5]))
+    chosen, keep = _nearest_representatives(q, nearest_to, np.asarray(limits, dtype=np.float64))
+    score = np.where(exists & keep, np.abs(chosen - nearest_to[:, None]).max(axis=-1), np.inf)
+    rows = np.arange(len(score))
+    pick = np.argmin(score, axis=1)
+    found = np.isfinite(score[rows, pick])
+    return np.where(found[:, None], chosen[rows, pick], nearest_to), found
+
+
+def _nearest_representatives(q: np.ndarray, ref: np.ndarray, limits: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Each solution of ``q`` (..., k, 6) with every joint moved to its in-limit 2pi-shift
+    nearest ``ref`` (..., 6) and clipped onto the limits, and a mask (..., k) of the
+    solutions where every joint has one."""
+    cands = _representatives(q, limits)  # (..., k, 6, n_shift)
+    lo, hi = limits[:, 0, None], limits[:, 1, None]
+    fits = (cands >= lo - LIMIT_TOL) & (cands <= hi + LIMIT_TOL)
+    dist = np.where(fits, np.abs(cands - ref[..., None, :, None]), np.inf)
+    best = np.argmin(dist, axis=-1)[..., None]  # (..., k, 6, 1)
+    chosen = np.take_along_axis(cands, best, axis=-1)[..., 0]
+    keep = np.isfinite(np.take_along_axis(dist, best, axis=-1)[..., 0]).all(axis=-1)
+    return np.clip(chosen, limits[:, 0], limits[:, 1]), keep

@@ -1,12 +1,18 @@
-"""``dls_baseline``: the model-based reference the learned policies must beat, on their goals.
+"""``dls_baseline``: the model-based references the learned policies must beat, on their goals.
 
-A damped-least-squares (resolved-rate) controller: every control step it moves the joints
-by the damped least-squares step towards the goal computed from the arm's own Jacobian
-(``pccl_sim_bridge.jacobian``), through the task's own action path (the same step scale,
-clamping, horizon and success test as the policies), from the same start pose, on the
-same evaluation goals and simulator seeds as a grid run's final evaluations
-(``evaluate --seed SEED``). It needs no training; where it fails it stops at a joint limit
-or in a local minimum of the pose error (another inverse-kinematics branch was needed).
+Two controllers that need no training, run through the task's own action path (the same
+step scale, clamping, horizon and success test as the policies), from the same start pose,
+on the same evaluation goals and simulator seeds as a grid run's final evaluations
+(``evaluate --seed SEED``):
+
+- ``--controller dls`` (default), damped least squares (resolved rate): every control step
+  the damped least-squares step towards the goal from the arm's own Jacobian
+  (``pccl_sim_bridge.jacobian``). Where it fails it stops at a joint limit or in a local
+  minimum of the pose error (another inverse-kinematics branch was needed).
+- ``--controller ik``, closed-form IK then a straight joint-space route: every control step
+  the step to the goal's in-limit IK solution nearest the arm (``ReachTask.ik_step``), the
+  input that ``task.ik_step_features`` gives a policy. What a policy with that input adds
+  is what it does better than this.
 
     python -m pccl_agent.research.dls_baseline --row NAME --seeds 10-19 --json OUT.json
 
@@ -36,13 +42,18 @@ DEFAULT_DAMPING = 0.05
 kinematic arm, seed 0 (0.01-0.2 measured with the same goals)."""
 
 
-class DLSController:
-    """An ``agent`` with the learned policies' ``act`` signature: the action is the task's
-    Jacobian-step input (``ReachTask.jacobian_step``), which is by construction the action
-    that makes the damped least-squares step under the task's step scale."""
+CONTROLLERS = ("dls", "ik")
+"""``--controller`` choices: damped least squares, or closed-form IK and a joint-space route."""
 
-    def __init__(self, task: Any) -> None:
+
+class ModelController:
+    """An ``agent`` with the learned policies' ``act`` signature: the action is one of the
+    task's model-based inputs (``ReachTask.jacobian_step`` or ``ReachTask.ik_step``), which
+    is by construction the action that makes that step under the task's step scale."""
+
+    def __init__(self, task: Any, controller: str) -> None:
         self.task = task
+        self._step = task.jacobian_step if controller == "dls" else task.ik_step
         self._state_dim = task.state_dim
         self._goal_dim = task.goal_dim
 
@@ -50,19 +61,21 @@ class DLSController:
             rng: np.random.Generator | None = None) -> np.ndarray:
         state = obs[:self._state_dim]
         goal = obs[self._state_dim:self._state_dim + self._goal_dim]
-        return self.task.jacobian_step(state, goal)
+        return self._step(state, goal)
 
 
-class DLSPolicy:
+class ModelPolicy:
     """What ``evaluate.evaluate_policy`` runs: a task and an agent acting in it."""
 
-    def __init__(self, config: Any, damping: float) -> None:
+    def __init__(self, config: Any, damping: float, controller: str = "dls") -> None:
         from pccl_agent.task.reach import ReachTask
 
+        if controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS}, got '{controller}'")
         task_config = config.task
         task_config.jacobian_damping = damping
         self.task = ReachTask(task_config)
-        self.agent = DLSController(self.task)
+        self.agent = ModelController(self.task, controller)
 
 
 def row_config(row: str, seed: int) -> Any:
@@ -79,7 +92,8 @@ def row_config(row: str, seed: int) -> Any:
 
 
 def evaluate_seed(row: str, seed: int, episodes: int, damping: float,
-                  ladder: list[float]) -> dict[str, list[dict[str, Any]]]:
+                  ladder: list[float], controller: str = "dls"
+                  ) -> dict[str, list[dict[str, Any]]]:
     """Both arms' ladder for the goals that ``evaluate --seed SEED`` gives a run of ``row``."""
     from pccl_agent.apps.evaluate import evaluate_policy
     from pccl_agent.research.grids import REAL_ROBOT_STANDIN
@@ -89,7 +103,7 @@ def evaluate_seed(row: str, seed: int, episodes: int, damping: float,
     from pccl_sim_bridge.kinematics import UR5eKinematics
 
     config = row_config(row, seed)
-    policy = DLSPolicy(config, damping)
+    policy = ModelPolicy(config, damping, controller)
     kinematics = UR5eKinematics()
     sampler = GoalSampler(config.goals, kinematics, seed=seed + EVAL_SEED_OFFSET)
     goals = [sampler.sample() for _ in range(episodes)]
@@ -126,8 +140,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--row", default=ANY_POSE_ROW, help=f"ablation row (default {ANY_POSE_ROW})")
     p.add_argument("--seeds", default="0", help="evaluation seeds, '10-19' or '0,3' (default 0)")
     p.add_argument("--episodes", type=int, default=100, help="goals per seed (default 100)")
+    p.add_argument("--controller", choices=CONTROLLERS, default="dls",
+                   help="dls: damped least squares; ik: closed-form IK and a joint-space "
+                        "route (default dls)")
     p.add_argument("--damping", type=float, default=DEFAULT_DAMPING,
-                   help=f"least-squares damping (default {DEFAULT_DAMPING})")
+                   help=f"least-squares damping (default {DEFAULT_DAMPING}; dls only)")
     p.add_argument("--json", metavar="OUT.json", help="also write the per-seed results")
     return p
 
@@ -150,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
         with sigterm_as_interrupt():
             for seed in seeds:
                 results[seed] = evaluate_seed(args.row, seed, args.episodes, args.damping,
-                                              ladder)
+                                              ladder, args.controller)
                 rates = {arm: " ".join(f"{r['success_rate']:.2f}" for r in rungs)
                          for arm, rungs in results[seed].items()}
                 print(f"seed {seed}: kinematic {rates['kinematic']} | stand-in "
@@ -164,7 +181,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mean over {len(seeds)} seeds, {arm}: "
               + ", ".join(f"{e:g}: {m:.3f}" for e, m in zip(ladder, means, strict=True)))
     if args.json:
-        Path(args.json).write_text(json.dumps({"row": args.row, "damping": args.damping,
+        Path(args.json).write_text(json.dumps({"row": args.row, "controller": args.controller,
+                                               "damping": args.damping,
                                                "episodes": args.episodes, "ladder": ladder,
                                                "seeds": results}, indent=2))
     return EXIT_OK

@@ -11,6 +11,15 @@ _PRECISE_INPUTS = ("task.step_scaling=goal_distance", "task.goal_error_features=
                    "task.goal_error_units=direction")
 _PRECISE_BASE = (*_PRECISE_INPUTS, "curriculum.em=0.02")
 _PLANAR_WRIST = ("task.wrist_coupling_rule=planar", "goals.wrist_coupling_rule=planar")
+_ANY_POSE_IK = ("task.step_scaling=goal_distance", "task.step_gain=1.0",
+                "task.goal_error_features=true", "task.goal_error_units=direction",
+                "task.dense_shape=log", "task.wrist_coupling=false",
+                "goals.wrist_coupling=false", "goals.top_down_fraction=0.25",
+                "goals.side_fraction=0.25", "train.num_arms=10", "ddpg.hidden=[256, 256]",
+                "ddpg.batch_size=256", "ddpg.updates_per_epoch=32",
+                "task.ik_step_features=true")
+_STANDIN_TRAINING = ("train.arm_mode=dynamic", "train.position_noise_std=0.002",
+                     "train.actuation_delay_s=0.05")
 RECIPE_ROWS: dict[str, dict[str, str]] = {
     "precise": {"dense": "precise-gain-0.25+log-reward+planar-wrist",
                 "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"}}
@@ -220,6 +229,19 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                           "ddpg.batch_size=256", "ddpg.updates_per_epoch=32",
                           "task.jacobian_step_features=true", "train.arm_mode=dynamic",
                           "train.position_noise_std=0.002", "train.actuation_delay_s=0.05")),
+    # The product's task with grasp goals (a quarter top-down, a quarter side, the rest
+    # uniform in joint space), the step to the goal's nearest closed-form IK solution as an
+    # input (task.ik_step_features), the curriculum tightening to the product's 1 cm /
+    # 0.01 rad, and the fine-motion step scale at gain 1: an action of 1 is then as large as
+    # the pose error (rad per m + rad), so the last step can land on the goal where gain 0.25
+    # needs many small ones, each a chance for a noisy reading to stop the reach short
+    # (the closed-form reference: 0.80 at 1 cm on the stand-in at gain 0.25, 1.00 at 1).
+    "log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01": (
+        "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01")),
+    # ... trained on the arm it is judged on (research.grids.REAL_ROBOT_STANDIN).
+    "log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01"
+    "+standin-training": (
+        "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", *_STANDIN_TRAINING)),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",

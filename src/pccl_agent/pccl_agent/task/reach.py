@@ -15,6 +15,7 @@ import numpy as np
 from pccl_agent.task.rotations import (
     canonical_quat,
     geodesic_angle,
+    quat_to_matrix,
     quat_to_rpy,
     rpy_to_quat,
     wrap_angle,
@@ -22,6 +23,7 @@ from pccl_agent.task.rotations import (
 from pccl_agent.task.wrist import WRIST_COUPLING_RULES, coupled_wrist_1
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import MAX_STEP_RAD, NUM_JOINTS, POSITION_LIMITS
+from pccl_sim_bridge.analytic_ik import nearest_ik_within_limits
 from pccl_sim_bridge.jacobian import damped_least_squares, tool_jacobian
 
 REWARDS = ("dense", "sparse")
@@ -99,6 +101,15 @@ class TaskConfig:
     goals get their own."""
     jacobian_damping: float = 0.05
     """Damping of that least-squares step (only with jacobian_step_features)."""
+    ik_step_features: bool = False
+    """Also give the networks the joint step to the goal's closed-form IK solution nearest
+    the arm (``pccl_sim_bridge.analytic_ik``, inside the joint limits, each joint the
+    shortest turn), in action units clipped to [-1, 1]: 6 values. The damped step above is
+    local and stalls in the pose error's local minima (the elbow straightened, another
+    branch needed: a fifth of the any-pose goals); this one points along a whole route in
+    joint space, so the policy learns the closed-loop motion (speed near the goal, the
+    dynamic arm's lag and noise) rather than the inverse kinematics. Needs all six joints
+    free (task.wrist_coupling false)."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -137,6 +148,9 @@ class TaskConfig:
             raise ValueError(f"min_step must be in (0, action_scale], got {self.min_step}")
         if not (math.isfinite(self.jacobian_damping) and self.jacobian_damping > 0):
             raise ValueError(f"jacobian_damping must be > 0, got {self.jacobian_damping}")
+        if self.ik_step_features and self.wrist_coupling:
+            raise ValueError("ik_step_features needs wrist_coupling false: a coupled wrist_1 "
+                             "cannot follow an IK solution's own wrist_1")
 
 
 class ReachTask:
@@ -152,6 +166,8 @@ class ReachTask:
         if self.config.goal_error_features:
             self.obs_dim += 6 if self.config.goal_error_units == "epsilon" else 7
         if self.config.jacobian_step_features:
+            self.obs_dim += NUM_JOINTS
+        if self.config.ik_step_features:
             self.obs_dim += NUM_JOINTS
         self.act_dim = NUM_JOINTS
 
@@ -192,6 +208,8 @@ class ReachTask:
                 parts.append(self.goal_error_features(state_vec, goal_vec, eps_one))
             if self.config.jacobian_step_features:
                 parts.append(self.jacobian_step(state_vec, goal_vec))
+            if self.config.ik_step_features:
+                parts.append(self.ik_step(state_vec, goal_vec))
             return np.concatenate(parts)
         eps = np.asarray(epsilon, dtype=np.float64)[..., None] * np.ones(
             (*np.shape(state_vec)[:-1], 1))
@@ -200,6 +218,8 @@ class ReachTask:
             parts.append(self.goal_error_features(state_vec, goal_vec, eps))
         if self.config.jacobian_step_features:
             parts.append(self.jacobian_step(state_vec, goal_vec))
+        if self.config.ik_step_features:
+            parts.append(self.ik_step(state_vec, goal_vec))
         return np.concatenate(parts, axis=-1)
 
     def jacobian_step(self, state_vec: np.ndarray, goal_vec: np.ndarray) -> np.ndarray:
@@ -213,9 +233,34 @@ class ReachTask:
         if cfg.wrist_coupling:  # wrist_1 follows lift and elbow: the arm the policy drives
             jacobian = self._coupled_jacobian(jacobian, joints)
         step = damped_least_squares(jacobian, error, cfg.jacobian_damping)
+        return self._in_action_units(step, error)
+
+    def ik_step(self, state_vec: np.ndarray, goal_vec: np.ndarray) -> np.ndarray:
+        """(..., 6): the joint step to the goal's in-limit IK solution nearest the state's
+        joints, as the action in [-1, 1] that would make it under this task's step scale
+        (ik_step_features); zero where the goal has no in-limit solution."""
+        state_vec = np.asarray(state_vec, dtype=np.float64)
+        goal_vec = np.asarray(goal_vec, dtype=np.float64)
+        lead = np.broadcast_shapes(state_vec.shape[:-1], goal_vec.shape[:-1])
+        joints = np.broadcast_to(state_vec[..., self.goal_dim:self.goal_dim + NUM_JOINTS],
+                                 (*lead, NUM_JOINTS)).reshape(-1, NUM_JOINTS)
+        goal7 = np.broadcast_to(self.decode_pose(goal_vec), (*lead, 7)).reshape(-1, 7)
+        poses = np.zeros((len(goal7), 4, 4))
+        poses[:, :3, :3] = quat_to_matrix(goal7[:, 3:])
+        poses[:, :3, 3] = goal7[:, :3]
+        poses[:, 3, 3] = 1.0
+        target, _ = nearest_ik_within_limits(poses, joints)
+        step = (target - joints).reshape(*lead, NUM_JOINTS)
+        return self._in_action_units(step, self.goal_error(state_vec, goal_vec))
+
+    def _in_action_units(self, step: np.ndarray, error: np.ndarray) -> np.ndarray:
+        """A joint step (..., 6) in rad as the action that makes it under this task's step
+        scale (the same scale as action_to_increment, from the pose error's two norms),
+        clipped to [-1, 1]."""
+        cfg = self.config
         if cfg.step_scaling == "fixed":
             scale = cfg.action_scale
-        else:  # the same step scale as action_to_increment, from the error's two norms
+        else:
             size = (np.linalg.norm(error[..., :3], axis=-1, keepdims=True)
                     + np.linalg.norm(error[..., 3:], axis=-1, keepdims=True))
             scale = np.clip(cfg.step_gain * size, cfg.min_step, cfg.action_scale)
