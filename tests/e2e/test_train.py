@@ -286,9 +286,13 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
     assert precise.task.wrist_coupling_rule == precise.goals.wrist_coupling_rule == "planar"
     assert precise.train.epochs == 1500 and precise.curriculum.decay_epochs == 500
     assert precise.curriculum.e0 == 0.15  # the paper's dense start stays
-    # precise is what train trains without flags; the paper's recipe is one flag away
+    # any-pose is what train trains without flags; the paper's recipe is one flag away
+    any_pose = train.resolve_config(train.build_parser().parse_args(["--preset", "any-pose"]))
     assert train.resolve_config(train.build_parser().parse_args([])).to_dict() == \
-        precise.to_dict()
+        any_pose.to_dict()
+    assert not any_pose.task.wrist_coupling and not any_pose.goals.wrist_coupling
+    assert any_pose.task.ik_step_features and any_pose.curriculum.em == 0.01
+    assert any_pose.train.epochs == 300 and any_pose.curriculum.decay_epochs == 100
     paper = train.resolve_config(train.build_parser().parse_args(["--preset", "paper"]))
     assert paper.task.step_scaling == "fixed" and paper.curriculum.em == 0.05
     assert paper.train.epochs == 3000 and paper.to_dict() != precise.to_dict()
@@ -303,7 +307,7 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
         ["--preset", "paper",
          *[arg for item in preset_set_items("precise") for arg in ("--set", item)]]))
     assert via_set.to_dict() == precise.to_dict()
-    from pccl_agent.config import PRESET_EPOCHS
+    from pccl_agent.config import preset_epochs, scaled_decay_epochs
     from pccl_agent.research.experiments import RESUME_SETS, RunSpec
     from pccl_agent.research.recipes import ABLATIONS, RECIPE_ROWS
 
@@ -313,7 +317,7 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
             assert (row_reward, curriculum) == (reward, "pccl")
             # The row as the experiment runner trains it at the preset's budget (which also
             # scales the curriculum's decay), against the preset with the same seed and dir.
-            spec = RunSpec(row, reward, curriculum, seed=0, epochs=PRESET_EPOCHS,
+            spec = RunSpec(row, reward, curriculum, seed=0, epochs=preset_epochs(preset),
                            eval_every=50, sets=sets)
             from_row = train.resolve_config(train.build_parser().parse_args(
                 spec.train_args(tmp_path / "run"))).to_dict()
@@ -322,9 +326,11 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
                  "0", "--eval-every", "50", "--run-dir", str(tmp_path / "run"),
                  "--no-progress",  # no epochs, no decay; the runner's checkpointing
                  *[arg for item in RESUME_SETS for arg in ("--set", item)]])).to_dict()
-            assert from_preset["train"]["epochs"] == PRESET_EPOCHS
-            if reward == "sparse":  # decay scaled the same way (1250 of 1500 epochs)
-                assert from_preset["curriculum"]["decay_epochs"] == 1250
+            assert from_preset["train"]["epochs"] == preset_epochs(preset)
+            # decay scaled the same way (sparse 1250 of 1500 epochs, dense 500)
+            assert from_preset["curriculum"]["decay_epochs"] == scaled_decay_epochs(
+                reward, preset_epochs(preset))
+            if reward == "sparse":
                 assert from_preset["curriculum"]["e0"] == 0.25
             # the per-reward parts: the log penalty for dense, the bounded target for sparse
             assert (from_preset["task"]["dense_shape"] == "log") == (reward == "dense")
@@ -338,7 +344,7 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
         train.resolve_config(train.build_parser().parse_args(sac))
     assert train.resolve_config(train.build_parser().parse_args(
         [*sac, "--set", "ddpg.clip_target_q=false"])).ddpg.algorithm == "sac"
-    assert set(PRESETS) == {"paper", "precise"}
+    assert set(PRESETS) == {"paper", "precise", "any-pose"}
     with pytest.raises(ConfigError, match="unknown preset"):
         preset_overrides("fastest")
 

@@ -80,6 +80,7 @@ def far_goals(n: int, seed: int) -> list[Goal]:
 @pytest.mark.parametrize("args", [
     ("--epsilon", "0"), ("--epsilon", "nan"), ("--max-steps", "0"), ("--queue-size", "0"),
     ("--arm", "attach", "--arm-mode", "dynamic"), ("--box", "0,0,0,1,1"),
+    ("--arm", "attach", "--standin"), ("--standin", "--arm-mode", "kinematic"),
     ("--box", "0,0,0,a,1,1"), ("--arm-timeout", "-1"),
 ])
 def test_bad_arguments_exit_2(args: tuple[str, ...], run_dir: Path,
@@ -114,6 +115,21 @@ def test_defaults_come_from_the_run(policy: TrainedPolicy) -> None:
     assert serve.resolve_settings(args, policy.config).epsilon == 0.02
     assert serve.resolve_settings(args, policy.config).max_steps == 7
     assert serve.resolve_workspace(args, policy.config).box_upper == (1.0, 1.0, 1.0)
+
+
+def test_standin_makes_the_sim_child_the_experiments_stand_in(policy: TrainedPolicy) -> None:
+    from pccl_agent.research.grids import REAL_ROBOT_STANDIN
+    from pccl_agent.transports.graph import sim_node_args
+
+    args = serve.build_parser().parse_args(["--checkpoint", "x", "--standin"])
+    child = serve.sim_child_config(policy.config, args, [])
+    assert child.train.arm_mode == "dynamic"
+    ros_args = " ".join(sim_node_args(child, 0))
+    assert f"position_noise_std:={REAL_ROBOT_STANDIN['position_noise_std']}" in ros_args
+    assert f"actuation_delay_s:={REAL_ROBOT_STANDIN['actuation_delay_s']}" in ros_args
+    plain = serve.sim_child_config(policy.config, serve.build_parser().parse_args([]), [])
+    assert "position_noise_std" not in " ".join(sim_node_args(plain, 0))
+    assert policy.config.train.position_noise_std == 0.0  # the run's own config is untouched
 
 
 def test_a_namespace_remap_reaches_the_sim_child() -> None:

@@ -93,3 +93,58 @@ def test_a_seeded_run_on_n_arms_is_deterministic(tmp_path: Path) -> None:
     strip = [[{k: v for k, v in row.items() if k != "wall_s"} for row in run] for run in rows]
     assert strip[0] == strip[1]
     assert strip[0][1]["env_steps"] > strip[0][0]["env_steps"] > 0
+
+
+def _noisy_run(tmp_path: Path, noise: float, true_pose: bool, batch: bool):
+    config = _config("paper", num_arms=3)
+    sim = SimConfig(mode="kinematic", seed=0, position_noise_std=noise)
+    trainer = Trainer(config, InProcessArm(sim), ScheduleEpsilon(config.curriculum), tmp_path,
+                      arm_batch=InProcessArmBatch(sim, 3))
+    goals = trainer.eval_goals[:3]
+    rng = np.random.default_rng(1)
+    if batch:
+        return trainer.task, run_episodes(trainer.task, trainer.agent, trainer.arm_batch,
+                                          goals, 0.3, explore=True, rng=rng, collect=True,
+                                          reward_on_true_pose=true_pose)
+    judge = trainer.arm.true_tool_pose7 if true_pose else None
+    return trainer.task, [run_episode(trainer.task, trainer.agent, trainer.arm, g, 0.3,
+                                      explore=True, rng=rng, collect=True, true_pose=judge)
+                          for g in goals]
+
+
+@pytest.mark.parametrize("batch", [True, False])
+def test_rewards_on_the_true_pose_judge_the_truth_and_stop_on_the_reading(
+        tmp_path: Path, batch: bool) -> None:
+    """With noisy readings, rewards, done and achieved_next are the true pose's, while an
+    episode still ends at its first reading within epsilon (as a real arm's would)."""
+    task, results = _noisy_run(tmp_path, noise=0.02, true_pose=True, batch=batch)
+    for r in results:
+        t = r.transitions
+        reward, done = task.compute_reward(t["achieved_next"], t["desired"], 0.3)
+        np.testing.assert_allclose(t["reward"], reward)
+        np.testing.assert_array_equal(t["done"], done.astype(float))
+        readings = task.decode_pose(t["next_state"][:, :task.goal_dim])
+        assert np.abs(readings[:, :3] - t["achieved_next"][:, :3]).max() > 1e-3  # noise
+        _, read_success = task.compute_reward(readings, t["desired"], 0.3)
+        assert not read_success[:-1].any()  # the reading decides when the reach stops
+        assert read_success[-1] or r.steps == task.config.max_steps
+        assert r.success == bool(done[-1])
+    assert len(results) == 3
+
+
+@pytest.mark.parametrize("batch", [True, False])
+def test_without_sensor_noise_rewards_on_the_true_pose_change_nothing(tmp_path: Path,
+                                                                      batch: bool) -> None:
+    _, plain = _noisy_run(tmp_path / "a", noise=0.0, true_pose=False, batch=batch)
+    _, judged = _noisy_run(tmp_path / "b", noise=0.0, true_pose=True, batch=batch)
+    for a, b in zip(plain, judged, strict=True):
+        assert (a.success, a.steps) == (b.success, b.steps)
+        for name, rows in a.transitions.items():
+            np.testing.assert_allclose(b.transitions[name], rows, atol=1e-12, err_msg=name)
+
+
+def test_rewards_on_the_true_pose_need_the_inproc_transport() -> None:
+    config = ExperimentConfig()
+    apply_overrides(config, {"train": {"reward_on_true_pose": True}})
+    with pytest.raises(Exception, match="reward_on_true_pose needs transport 'inproc'"):
+        config.validate()

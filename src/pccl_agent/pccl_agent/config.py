@@ -58,6 +58,15 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
         "curriculum": {"em": 0.02},
         "train": {"epochs": 1500},
     },
+    "any-pose": {
+        "task": {"step_scaling": "goal_distance", "step_gain": 1.0,
+                 "goal_error_features": True, "goal_error_units": "direction",
+                 "wrist_coupling": False, "ik_step_features": True},
+        "goals": {"wrist_coupling": False, "top_down_fraction": 0.25, "side_fraction": 0.25},
+        "ddpg": {"hidden": [256, 256], "batch_size": 256, "updates_per_epoch": 32},
+        "curriculum": {"em": 0.01},
+        "train": {"num_arms": 10, "epochs": 300, "transport": "inproc"},
+    },
 }
 """Named starting points for ``train --preset``: 'paper' is the paper's recipe (the
 defaults); 'precise' is the best combination of the ablation table for fine reaching:
@@ -75,19 +84,28 @@ reward the bounded TD target (``PRESET_REWARD_OVERRIDES``): the ablation rows
 (``recipes.RECIPE_ROWS``; docs/results/README.md, docs/benchmarks.md section 11).
 Left out, measured worse or no
 better: epsilon relabelling, input normalization, e_m = 0.01, a free wrist_1, first-branch
-goals, random starts and failed-goal retries."""
+goals, random starts and failed-goal retries.
 
-DEFAULT_PRESET = "precise"
-"""What ``train`` trains without ``--preset``: the best recipe measured (0.99 dense and 0.95
-sparse at 2 cm over ten seeds, against the paper's 0.37 at 5 cm); ``--preset paper`` is the
+'any-pose' is the product's task and its best recipe measured: every tool pose above the
+table, all six joints free (goals: a quarter top-down grasps, a quarter side grasps, the
+rest uniform in joint space), to 1 cm / 0.01 rad: the step to the goal's nearest
+closed-form IK solution as an input (``task.ik_step_features``), the fine-motion step
+scale at gain 1 (the last step can land on the goal, which the noisy, lagging stand-in arm
+needs), ten arms, (256, 256) networks with 32 updates of 256 an epoch, 300 epochs: the
+ablation row ``recipes.ANY_POSE_ROW`` (docs/results/README.md, docs/training.md). Its ten
+arms are simulated in process (``train.transport`` inproc): over ROS the trainer drives one
+arm, so ``--transport ros`` with it needs ``--set train.num_arms=1`` too."""
+
+DEFAULT_PRESET = "any-pose"
+"""What ``train`` trains without ``--preset``: the product's task and its best recipe
+measured; ``--preset precise`` is the coupled-wrist recipe at 2 cm, ``--preset paper`` the
 paper's. The dataclass defaults stay the paper's, so a config file or a ``--resume`` means
 the same thing whatever this names."""
 
 PRESET_REWARD_OVERRIDES: dict[str, dict[str, dict[str, dict[str, Any]]]] = {
-    "precise": {
-        "dense": {"task": {"dense_shape": "log"}},
-        "sparse": {"ddpg": {"clip_target_q": True}},
-    },
+    name: {"dense": {"task": {"dense_shape": "log"}},
+           "sparse": {"ddpg": {"clip_target_q": True}}}
+    for name in ("precise", "any-pose")
 }
 """What a preset adds for one reward only, over ``PRESETS``: the log-distance penalty is the
 dense reward's shape (sparse never reads it); the bounded TD target (``clip_target_q``)
@@ -98,8 +116,13 @@ target"). SAC has no such bound, so ``--preset precise --reward sparse`` with
 ``ddpg.algorithm=sac`` needs ``--set ddpg.clip_target_q=false`` too (the config error says
 so)."""
 
-PRESET_EPOCHS = 1500
+PRESET_EPOCHS: dict[str, int] = {"precise": 1500, "any-pose": 300}
 """The run length each non-paper preset was measured at (its ablation row's ``--epochs``)."""
+
+
+def preset_epochs(name: str) -> int:
+    """The run length preset ``name`` was measured at (the paper's 3000 for 'paper')."""
+    return PRESET_EPOCHS.get(name, PAPER_EPOCHS)
 
 
 def preset_overrides(name: str, reward: str = "dense") -> dict[str, dict[str, Any]]:
@@ -194,6 +217,14 @@ class TrainConfig:
     actuation_delay_s: float = 0.0
     """Simulated arms: dead time (s, at most 1) before each command starts moving; the
     control period grows by as much, so a move is never cut short."""
+    reward_on_true_pose: bool = False
+    """inproc transport: reward training steps on where the tool really is, not on its
+    (noisy) reading. A reach still stops at the first reading within epsilon, as it does on
+    a real arm, but only a true success pays the success reward and ends the episode as a
+    success; a stop on the reading alone is a truncation with the true pose's penalty. So a
+    policy trained with position_noise_std learns to make the reading's first 'reached' a
+    true one (cross the precision boundary in one step rather than creep up to it), which is
+    how the stand-in evaluation judges it. Identical to the default without sensor noise."""
     lockstep_busy_poll_s: float = 0.002
     """ros transport: how long the agent polls for the arm's answer to a step before it
     blocks (pccl_agent.transports.lockstep).
@@ -231,7 +262,7 @@ class TrainConfig:
             raise ValueError(f"num_arms must be >= 1, got {self.num_arms}")
         if self.num_arms > 1 and self.transport != "inproc":
             raise ValueError("num_arms > 1 needs transport 'inproc': over ROS the trainer "
-                             "drives one arm")
+                             "drives one arm (add --set train.num_arms=1)")
         if self.num_arms > 1 and self.random_start_fraction > 0:
             raise ValueError("random_start_fraction needs num_arms 1 (batched arms start "
                              "at the initial pose)")
@@ -247,6 +278,9 @@ class TrainConfig:
         if (self.position_noise_std or self.actuation_delay_s) and not self.spawn_nodes:
             raise ValueError("position_noise_std and actuation_delay_s shape a simulated arm; "
                              "an attached arm (spawn_nodes false) has its own")
+        if self.reward_on_true_pose and self.transport != "inproc":
+            raise ValueError("reward_on_true_pose needs transport 'inproc': only the "
+                             "in-process simulator knows the true pose")
         if not 0.0 <= self.lockstep_busy_poll_s <= 1.0:  # also refuses NaN
             raise ValueError(f"lockstep_busy_poll_s must be in [0, 1] s, got "
                              f"{self.lockstep_busy_poll_s}")

@@ -125,6 +125,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "node (default sim)")
     p.add_argument("--arm-mode", choices=ARM_MODES, default=None,
                    help="--arm sim: simulator mode (default: the run's train.arm_mode)")
+    p.add_argument("--standin", action="store_true",
+                   help="--arm sim: simulate the real-robot stand-in instead (the dynamic "
+                        "arm with 0.002 rad joint-reading noise and 50 ms dead time, as "
+                        "the experiments' stand-in evaluation)")
     p.add_argument("--goal-policy", choices=GOAL_POLICIES, default="queue",
                    help="what a goal arriving during a reach does (default queue)")
     p.add_argument("--queue-size", type=int, default=16,
@@ -185,6 +189,9 @@ def check_arguments(args: argparse.Namespace) -> None:
             raise ValueError(f"--{flag.replace('_', '-')} must be > 0, got {value}")
     if args.arm_mode is not None and args.arm != "sim":
         raise ValueError("--arm-mode applies to --arm sim only (an attached arm has its own)")
+    if args.standin and (args.arm != "sim" or args.arm_mode not in (None, "dynamic")):
+        raise ValueError("--standin applies to --arm sim only, and is the dynamic arm "
+                         "(leave out --arm-mode)")
     parse_box(args.box)
 
 
@@ -295,16 +302,30 @@ def namespace_remap(ros_args: list[str]) -> str | None:
     return found
 
 
+def sim_child_config(config: ExperimentConfig, args: argparse.Namespace,
+                     ros_args: list[str]) -> ExperimentConfig:
+    """The run's config as the ``--arm sim`` child should simulate it: --arm-mode or
+    --standin applied, and the namespace this node lives in."""
+    sim_config = copy.deepcopy(config)
+    if args.arm_mode is not None:
+        sim_config.train.arm_mode = args.arm_mode
+    if args.standin:
+        from pccl_agent.research.grids import REAL_ROBOT_STANDIN
+
+        sim_config.train.arm_mode = REAL_ROBOT_STANDIN["arm_mode"]
+        sim_config.train.position_noise_std = REAL_ROBOT_STANDIN["position_noise_std"]
+        sim_config.train.actuation_delay_s = REAL_ROBOT_STANDIN["actuation_delay_s"]
+    # The sim child lives where this node does: --namespace, or a remap from --ros-args.
+    sim_config.train.namespace = namespace_remap(ros_args) or args.namespace
+    return sim_config
+
+
 def _sim_graph(config: ExperimentConfig, args: argparse.Namespace, ros_args: list[str]
                ) -> NodeGraph:
     from pccl_agent.training.trainer import seeds_for
     from pccl_agent.transports.graph import NodeGraph, sim_node_args
 
-    sim_config = copy.deepcopy(config)
-    if args.arm_mode is not None:
-        sim_config.train.arm_mode = args.arm_mode
-    # The sim child lives where this node does: --namespace, or a remap from --ros-args.
-    sim_config.train.namespace = namespace_remap(ros_args) or args.namespace
+    sim_config = sim_child_config(config, args, ros_args)
     log_dir = Path(args.log_dir) if args.log_dir else Path(tempfile.mkdtemp(prefix="pccl_serve_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     seed = seeds_for(config.train.seed)["sim"]

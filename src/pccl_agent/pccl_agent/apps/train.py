@@ -1,12 +1,15 @@
 """``train``: PCCL-DDPG on the UR5e reach task, the best recipe measured unless told otherwise.
 
-Without flags it trains ``--preset precise`` (2 cm / 0.02 rad in 1500 epochs);
-``--preset paper`` is the paper's recipe (Table I, 5 cm, 3000 epochs).
+Without flags it trains ``--preset any-pose``: every tool pose above the table, all six
+joints free, to 1 cm / 0.01 rad in 300 epochs, on ten arms simulated in this process.
+``--preset precise`` is the coupled-wrist recipe (2 cm / 0.02 rad in 1500 epochs) and
+``--preset paper`` the paper's (Table I, 5 cm, 3000 epochs).
 
-transport ros (default): sim_node, curriculum_node and this agent run as separate
-processes talking over DDS, exactly as the agent would drive a real arm. transport inproc:
-the same trainer against the simulator in this process, for fast experiments; one seed
-gives the same learning curve on both.
+transport ros (the default of every preset but any-pose): sim_node, curriculum_node and
+this agent run as separate processes talking over DDS, exactly as the agent would drive a
+real arm; it drives one arm (``--set train.num_arms=1`` with the any-pose preset).
+transport inproc: the same trainer against the simulator in this process, for fast
+experiments; one seed gives the same learning curve on both.
 """
 
 from __future__ import annotations

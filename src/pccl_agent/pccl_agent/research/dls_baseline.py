@@ -17,8 +17,10 @@ on the same evaluation goals and simulator seeds as a grid run's final evaluatio
     python -m pccl_agent.research.dls_baseline --row NAME --seeds 10-19 --json OUT.json
 
 ``--row`` names an ablation row (``experiments --list``), whose task and goal distribution
-are used; the default is the any-pose task (all six joints free). Each seed is evaluated on
-the kinematic arm and on the dynamic stand-in (``grids.REAL_ROBOT_STANDIN``) at the ladder.
+are used; the default is the any-pose recipe's (all six joints free, a quarter top-down
+and a quarter side grasps); ``UNIFORM_ANY_POSE_ROW`` has goals uniform in joint space.
+Each seed is evaluated on the kinematic arm and on the dynamic stand-in
+(``grids.REAL_ROBOT_STANDIN``) at the ladder.
 """
 
 from __future__ import annotations
@@ -33,10 +35,11 @@ from typing import Any
 
 import numpy as np
 
+from pccl_agent.research.recipes import ANY_POSE_ROW
 from pccl_msgs_py.exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, sigterm_as_interrupt
 
-ANY_POSE_ROW = "precise-gain-0.25+log-reward+any-pose+arms-10"
-"""The row whose task and goals the baseline uses by default: the product's task."""
+UNIFORM_ANY_POSE_ROW = "precise-gain-0.25+log-reward+any-pose+arms-10"
+"""The any-pose task with goals uniform in joint space only (no grasp-approach share)."""
 DEFAULT_DAMPING = 0.05
 """Damping of the least-squares step: 0.05 reached 85 of 100 any-pose goals at 1 cm on the
 kinematic arm, seed 0 (0.01-0.2 measured with the same goals)."""
@@ -95,6 +98,15 @@ def evaluate_seed(row: str, seed: int, episodes: int, damping: float,
                   ladder: list[float], controller: str = "dls"
                   ) -> dict[str, list[dict[str, Any]]]:
     """Both arms' ladder for the goals that ``evaluate --seed SEED`` gives a run of ``row``."""
+    config = row_config(row, seed)
+    return evaluate_on_row_goals(ModelPolicy(config, damping, controller), config, seed,
+                                 episodes, ladder)
+
+
+def evaluate_on_row_goals(policy: Any, config: Any, seed: int, episodes: int,
+                          ladder: list[float]) -> dict[str, list[dict[str, Any]]]:
+    """``policy`` (a ``task`` and an ``agent``) on the evaluation goals and simulator seeds
+    of seed ``seed`` of a run with ``config``, on the kinematic arm and the stand-in."""
     from pccl_agent.apps.evaluate import evaluate_policy
     from pccl_agent.research.grids import REAL_ROBOT_STANDIN
     from pccl_agent.task.goals import GoalSampler
@@ -102,8 +114,6 @@ def evaluate_seed(row: str, seed: int, episodes: int, damping: float,
     from pccl_agent.transports.inprocess import inprocess_sim_config, make_inprocess_arm
     from pccl_sim_bridge.kinematics import UR5eKinematics
 
-    config = row_config(row, seed)
-    policy = ModelPolicy(config, damping, controller)
     kinematics = UR5eKinematics()
     sampler = GoalSampler(config.goals, kinematics, seed=seed + EVAL_SEED_OFFSET)
     goals = [sampler.sample() for _ in range(episodes)]

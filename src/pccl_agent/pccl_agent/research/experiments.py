@@ -34,7 +34,7 @@ import os
 import sys
 from pathlib import Path
 
-from pccl_agent.config import PAPER_EPOCHS, PRESET_EPOCHS
+from pccl_agent.config import PRESET_EPOCHS, preset_epochs
 from pccl_agent.research.grids import (
     EVAL_EPISODES,
     REAL_ROBOT_STANDIN,
@@ -80,8 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "beyond the paper, one changed config per row; see --list)")
     p.add_argument("--recipe", choices=RECIPES, default="paper",
                    help="the paper grid's training recipe: the paper's own, or a train "
-                        "preset's per-reward config (default: %(default)s; 'precise' runs "
-                        f"{PRESET_EPOCHS} epochs unless --epochs says otherwise)")
+                        "preset's per-reward config (default: %(default)s; a preset runs "
+                        f"the epochs it was measured at, {PRESET_EPOCHS}, unless --epochs "
+                        "says otherwise)")
     p.add_argument("--no-reuse", action="store_true",
                    help="retrain a run even when an identical finished one exists in another "
                         "grid (by default it is copied, with its provenance)")
@@ -176,7 +177,7 @@ def _run(argv: list[str] | None) -> int:
               "config)", file=sys.stderr)
         return EXIT_USAGE
     seeds = pick(args.seeds, 1 if args.quick else 10)
-    full_epochs = PAPER_EPOCHS if args.recipe == "paper" else PRESET_EPOCHS
+    full_epochs = preset_epochs(args.recipe)
     epochs = pick(args.epochs, 150 if args.quick else full_epochs)
     eval_every = pick(args.eval_every, max(10, epochs // 30))
     for name, value in (("--seeds", seeds), ("--epochs", epochs), ("--eval-every", eval_every),

@@ -114,7 +114,8 @@ def paper_grid(seeds: int, epochs: int, eval_every: int, recipe: str = "paper") 
 
 
 _PAPER_GRID_NAME = re.compile(
-    r"paper(?:-(?P<recipe>[a-z][a-z0-9_]*)(?:-v(?P<revision>\d+))?)?-(?P<epochs>\d+)ep")
+    r"paper(?:-(?P<recipe>[a-z][a-z0-9_]*(?:-(?!v\d*-)[a-z][a-z0-9_]*)*)"
+    r"(?:-v(?P<revision>\d+))?)?-(?P<epochs>\d+)ep")
 
 
 def parse_paper_grid_name(name: str) -> tuple[str, int, int] | None:

@@ -20,12 +20,17 @@ _ANY_POSE_IK = ("task.step_scaling=goal_distance", "task.step_gain=1.0",
                 "task.ik_step_features=true")
 _STANDIN_TRAINING = ("train.arm_mode=dynamic", "train.position_noise_std=0.002",
                      "train.actuation_delay_s=0.05")
+ANY_POSE_ROW = "log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01"
+"""The any-pose recipe's dense row: ``train --preset any-pose`` (the default)."""
 RECIPE_ROWS: dict[str, dict[str, str]] = {
     "precise": {"dense": "precise-gain-0.25+log-reward+planar-wrist",
-                "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"}}
+                "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"},
+    "any-pose": {"dense": ANY_POSE_ROW,
+                 "sparse": "sparse-any-pose+arms-10+hidden-256x256+batch-256x32+ik-step"
+                           "+gain-1+em-0.01+clip-q"}}
 """Per reward, the ablation row each train preset was chosen from (a test keeps the preset
 and these rows identical); ``experiments --recipe NAME`` runs the paper's grid with them."""
-RECIPE_REVISIONS: dict[str, int] = {"precise": 2}
+RECIPE_REVISIONS: dict[str, int] = {"precise": 2, "any-pose": 1}
 """The revision of each recipe's rows: 1 for the first, raised by one whenever they change
 (``tests/unit/test_report_recipes.py`` pins the rows of each revision). Each revision's grid has
 its own name (``experiments.paper_grid``), so its records never meet another revision's: a
@@ -236,12 +241,19 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     # the pose error (rad per m + rad), so the last step can land on the goal where gain 0.25
     # needs many small ones, each a chance for a noisy reading to stop the reach short
     # (the closed-form reference: 0.80 at 1 cm on the stand-in at gain 0.25, 1.00 at 1).
-    "log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01": (
-        "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01")),
+    ANY_POSE_ROW: ("dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01")),
     # ... trained on the arm it is judged on (research.grids.REAL_ROBOT_STANDIN).
-    "log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01"
-    "+standin-training": (
+    ANY_POSE_ROW + "+standin-training": (
         "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", *_STANDIN_TRAINING)),
+    # ... and rewarded on the true tool pose while the reach stops on the noisy reading
+    # (train.reward_on_true_pose): only a true success pays.
+    ANY_POSE_ROW + "+standin-training+true-pose-reward": (
+        "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", *_STANDIN_TRAINING,
+                          "train.reward_on_true_pose=true")),
+    # Its sparse twin (the paper grid's other reward): no log penalty, the bounded TD target.
+    "sparse-any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01+clip-q": (
+        "sparse", "pccl", (*(item for item in _ANY_POSE_IK if item != "task.dense_shape=log"),
+                           "curriculum.em=0.01", "ddpg.clip_target_q=true")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pccl_agent.config import PRESET_EPOCHS
+from pccl_agent.config import preset_epochs
 from pccl_agent.research import prose
 from pccl_agent.research.figures import figure_command, plot_fig3
 from pccl_agent.research.grids import METHOD_LABEL, grid_recipe, parse_paper_grid_name
@@ -130,8 +130,9 @@ def _paper_grid_section(name: str, runs: list[Run], out: Path) -> tuple[list[str
         lines += [prose.paragraph("earlier_revision", recipe=recipe), ""]
     elif recipe not in (None, "paper") and current_recipe(runs) == recipe:
         lines += [f"These are the settings `train --preset {recipe}` trains with"
-                  + ("" if epochs == PRESET_EPOCHS else
-                     f", run for {epochs} epochs instead of its {PRESET_EPOCHS}") + ".", ""]
+                  + ("" if epochs == preset_epochs(recipe) else
+                     f", run for {epochs} epochs instead of its {preset_epochs(recipe)}")
+                  + ".", ""]
     if shortened:
         lines += [prose.paragraph("shortened", epochs=epochs,
                                   dense_decay=round(1000 * epochs / 3000),
@@ -384,9 +385,9 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
     lines += ["", prose.paragraph("ablation_load"), ""]
     lines += _precision_targets(cells, {g: groups[g][0].reward for g in cells})
     presets = [f"`train --preset {preset}` is the row `{row}` for {reward} reward at "
-               f"{PRESET_EPOCHS} epochs"
+               f"{preset_epochs(preset)} epochs"
                for preset, rows in RECIPE_ROWS.items() for reward, row in rows.items()
-               if cells.get(row, {}).get("seeds") and epochs == PRESET_EPOCHS]
+               if cells.get(row, {}).get("seeds") and epochs == preset_epochs(preset)]
     if presets:
         lines += ["; ".join(presets) + ".", ""]
     lines += runs_table(cells)

@@ -39,10 +39,10 @@ import yaml
 from pccl_agent.apps.train import build_parser as train_parser
 from pccl_agent.apps.train import resolve_config
 from pccl_agent.config import (
-    PRESET_EPOCHS,
     PRESETS,
     ConfigError,
     ExperimentConfig,
+    preset_epochs,
     scaled_decay_epochs,
 )
 from pccl_agent.research.ray_options import add_ray_arguments, ray_options
@@ -187,8 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reward", choices=("dense", "sparse"), default="dense")
     p.add_argument("--curriculum", default="pccl", help="train --curriculum (default "
                                                         "%(default)s)")
-    p.add_argument("--epochs", type=int, default=PRESET_EPOCHS, help="a full trial's "
-                                                                     "epochs (ASHA's max_t)")
+    p.add_argument("--epochs", type=int, default=None,
+                   help="a full trial's epochs, ASHA's max_t (default: the preset's own)")
     p.add_argument("--eval-every", type=int, default=None,
                    help="epochs between evaluations, ASHA's rungs (default epochs/30, at "
                         "least 10)")
@@ -252,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _check(args: argparse.Namespace) -> tuple[dict | None, int, int, str | None]:
     """The space, evaluation period and ASHA grace, or an error line for bad input."""
+    if args.epochs is None:
+        args.epochs = preset_epochs(args.preset)
     for name, value in (("--trials", args.trials), ("--epochs", args.epochs),
                         ("--jobs", args.jobs)):
         if value < 1:

@@ -33,13 +33,16 @@ class ArmBatch(Protocol):
 
     def reset(self, indices: np.ndarray) -> BatchReading: ...
     def step(self, indices: np.ndarray, increments: np.ndarray) -> BatchReading: ...
+    def true_tool_pose7(self, indices: np.ndarray) -> np.ndarray: ...
 
 
 def run_episodes(task: ReachTask, agent: DDPG, arms: ArmBatch, goals: list[Goal],
                  epsilon: float, explore: bool, rng: np.random.Generator | None,
-                 collect: bool) -> list[EpisodeResult]:
+                 collect: bool, reward_on_true_pose: bool = False) -> list[EpisodeResult]:
     """One episode per goal, arm i towards ``goals[i]`` (len(goals) <= arms.n), from the
-    reset pose until success at ``epsilon`` or the horizon; results in goal order."""
+    reset pose until success at ``epsilon`` or the horizon; results in goal order. With
+    ``reward_on_true_pose`` rewards, done and success are judged on the arms' true tool
+    poses, while an arm still stops at its first reading within ``epsilon``."""
     k = len(goals)
     if not 1 <= k <= arms.n:
         raise ValueError(f"need 1..{arms.n} goals for {arms.n} arms, got {k}")
@@ -54,6 +57,7 @@ def run_episodes(task: ReachTask, agent: DDPG, arms: ArmBatch, goals: list[Goal]
         if collect else {}
     steps = np.zeros(k, dtype=np.int64)
     success = np.zeros(k, dtype=bool)
+    true_final = pose7.copy()  # the judged pose of each arm's last step
     active = np.arange(k)
     for t in range(horizon):
         obs = task.observation(state_vec[active], goal_vec[active], epsilon)
@@ -64,21 +68,26 @@ def run_episodes(task: ReachTask, agent: DDPG, arms: ArmBatch, goals: list[Goal]
         next_joints, next_pose7 = reading.joint_positions, reading.pose7
         next_vec = np.concatenate([task.encode_pose(next_pose7), next_joints], axis=1)
         reward, reached = task.compute_reward(next_pose7, desired7[active], epsilon)
+        judged7, truly = next_pose7, reached
+        if reward_on_true_pose:
+            judged7 = arms.true_tool_pose7(active)
+            reward, truly = task.compute_reward(judged7, desired7[active], epsilon)
         if collect:
             for name, value in (("state", state_vec[active]), ("next_state", next_vec),
                                 ("goal", goal_vec[active]), ("epsilon", epsilon),
                                 ("action", actions), ("reward", reward),
-                                ("done", reached.astype(np.float64)),
-                                ("achieved_next", next_pose7),
+                                ("done", truly.astype(np.float64)),
+                                ("achieved_next", judged7),
                                 ("desired", desired7[active])):
                 store[name][active, t] = value
         steps[active] = t + 1
         joints[active], pose7[active], state_vec[active] = next_joints, next_pose7, next_vec
-        success[active] = reached
-        active = active[~reached]
+        success[active] = truly
+        true_final[active] = judged7
+        active = active[~reached]  # the reading decides when a reach stops
         if not len(active):
             break
-    d_pos, d_orient = task.distances(pose7, desired7)
+    d_pos, d_orient = task.distances(true_final, desired7)
     return [EpisodeResult(bool(success[i]), int(steps[i]), float(d_pos[i]), float(d_orient[i]),
                           {name: arr[i, :steps[i]] for name, arr in store.items()})
             for i in range(k)]

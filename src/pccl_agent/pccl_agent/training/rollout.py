@@ -90,11 +90,14 @@ def move_to_joints(arm: Arm, state: ArmState, target: np.ndarray, max_step: floa
 
 def run_episode(task: ReachTask, agent: DDPG, arm: Arm, goal: Goal, epsilon: float,
                 explore: bool, rng: np.random.Generator | None, collect: bool,
-                start_joints: np.ndarray | None = None) -> EpisodeResult:
+                start_joints: np.ndarray | None = None,
+                true_pose: Callable[[], np.ndarray] | None = None) -> EpisodeResult:
     """Reset, then step towards ``goal`` until success at ``epsilon`` or the horizon.
 
     With ``start_joints`` the arm is first driven there from the reset pose
-    (``move_to_joints``); those moves are not part of the episode.
+    (``move_to_joints``); those moves are not part of the episode. With ``true_pose`` (the
+    simulator's exact tool pose, ``train.reward_on_true_pose``) rewards, done and success
+    are judged on it; the reach still stops at the first reading within ``epsilon``.
     """
     desired7 = np.concatenate([goal.position, goal.quat_xyzw])
     goal_vec = task.encode_pose(desired7)
@@ -104,20 +107,26 @@ def run_episode(task: ReachTask, agent: DDPG, arm: Arm, goal: Goal, epsilon: flo
     rows: dict[str, list] = {k: [] for k in replay_fields(task)} if collect else {}
     success = False
     steps = 0
+    final7 = task.pose7(state)
 
     def act(obs: np.ndarray) -> np.ndarray:
         return agent.act(obs, explore=explore, rng=rng)
 
     for steps, rec in enumerate(  # noqa: B007 - read after the loop
             reach_steps(task, act, arm, state, desired7, epsilon, task.config.max_steps), 1):
+        achieved7, reward, reached = rec.achieved7, rec.reward, rec.success
+        if true_pose is not None:
+            achieved7 = true_pose()
+            reward, truly = task.compute_reward(achieved7, desired7, epsilon)
+            reached = bool(truly)
         if collect:
             for key, value in (("state", rec.state_vec), ("next_state", rec.next_vec),
                                ("goal", goal_vec), ("epsilon", epsilon),
-                               ("action", rec.action), ("reward", float(rec.reward)),
-                               ("done", float(rec.success)), ("achieved_next", rec.achieved7),
+                               ("action", rec.action), ("reward", float(reward)),
+                               ("done", float(reached)), ("achieved_next", achieved7),
                                ("desired", desired7)):
                 rows[key].append(value)
-        state, success = rec.next_state, rec.success
-    d_pos, d_orient = (float(d) for d in task.distances(task.pose7(state), desired7))
+        state, success, final7 = rec.next_state, reached, achieved7
+    d_pos, d_orient = (float(d) for d in task.distances(final7, desired7))
     transitions = {k: np.asarray(v) for k, v in rows.items()} if collect else {}
     return EpisodeResult(success, steps, d_pos, d_orient, transitions)

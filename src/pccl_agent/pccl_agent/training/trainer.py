@@ -141,8 +141,10 @@ class Trainer:
         budget = self.config.train.arm_recovery_timeout_s
         for attempt in range(MAX_EPISODE_RETRIES + 1):
             try:
+                true_pose = (self.arm.true_tool_pose7
+                             if collect and self.config.train.reward_on_true_pose else None)
                 return run_episode(self.task, self.agent, self.arm, goal, epsilon, explore,
-                                   self.explore_rng, collect, start_joints)
+                                   self.explore_rng, collect, start_joints, true_pose)
             except ArmTimeoutError as exc:
                 if budget <= 0 or attempt == MAX_EPISODE_RETRIES:
                     raise
@@ -170,9 +172,10 @@ class Trainer:
         """``goals`` in chunks of ``num_arms`` on the arm batch (in-process: never silent)."""
         n = self.arm_batch.n
         return [result for i in range(0, len(goals), n)
-                for result in run_episodes(self.task, self.agent, self.arm_batch,
-                                           goals[i:i + n], epsilon, explore,
-                                           self.explore_rng, collect)]
+                for result in run_episodes(
+                    self.task, self.agent, self.arm_batch, goals[i:i + n], epsilon, explore,
+                    self.explore_rng, collect,
+                    reward_on_true_pose=collect and self.config.train.reward_on_true_pose)]
 
     def _start_joints(self) -> np.ndarray | None:
         """A random start pose for the next training episode, or None (the initial pose).
