@@ -10,9 +10,11 @@ sends them on ``pccl/goal`` one after another, waits (bounded) for each
 
     python examples/grasp_client.py [--count 4] [--seed 0] [--namespace /ns] [--timeout 60]
 
-Start ``serve`` first (``serve --arm sim``). A policy trained on the coupled-wrist task (the
-shipped one) rejects most of these poses as outside its workspace: they need all six joints
-free. Exit codes: 0 every goal got a result (reached, failed or rejected), 3 a result (or the
+Start ``serve`` first (``serve --arm sim``, ``--standin`` for the noisy, lagging stand-in
+arm, ``--reset-each-goal`` to reach each pose from the initial pose). The shipped policy
+(the any-pose recipe) takes them all; a policy trained on the coupled-wrist task
+(``--preset precise``) rejects most as outside its workspace: they need all six joints free.
+Exit codes: 0 every goal got a result (reached, failed or rejected), 3 a result (or the
 serve node) did not come in time. Needs rclpy and the project's pccl_agent (for the goal
 sampler).
 """

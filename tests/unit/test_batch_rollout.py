@@ -148,3 +148,32 @@ def test_rewards_on_the_true_pose_need_the_inproc_transport() -> None:
     apply_overrides(config, {"train": {"reward_on_true_pose": True}})
     with pytest.raises(Exception, match="reward_on_true_pose needs transport 'inproc'"):
         config.validate()
+
+
+def test_batched_episodes_from_start_poses_equal_one_arm_episodes(tmp_path: Path) -> None:
+    """Arms driven to their own start poses first (None: the initial pose) give the
+    episodes one arm gives from the same starts; the moves are not transitions."""
+    config = _config("precise", num_arms=3)
+    trainer = _trainer(tmp_path, config, batch=True)
+    goals = trainer.eval_goals[:3]
+    starts = [trainer.start_sampler.sample().joint_positions, None,
+              trainer.start_sampler.sample().joint_positions]
+    batched = run_episodes(trainer.task, trainer.agent, trainer.arm_batch, goals, 0.3,
+                           explore=False, rng=None, collect=True, start_joints=starts)
+    for goal, start, got in zip(goals, starts, batched, strict=True):
+        want = run_episode(trainer.task, trainer.agent, trainer.arm, goal, 0.3,
+                           explore=False, rng=None, collect=True, start_joints=start)
+        assert (got.success, got.steps) == (want.success, want.steps)
+        for name, rows in want.transitions.items():
+            np.testing.assert_allclose(got.transitions[name], rows, atol=1e-5, err_msg=name)
+    first = batched[0].transitions["state"][0, trainer.task.goal_dim:]
+    np.testing.assert_allclose(first, starts[0], atol=1e-9)  # it began where it was sent
+
+
+def test_a_batched_trainer_takes_random_starts(tmp_path: Path) -> None:
+    config = _config("precise", num_arms=5)
+    config.train.random_start_fraction = 1.0
+    trainer = _trainer(tmp_path, config.validate(), batch=True)
+    results = list(trainer._training_episodes(0.3))
+    begins = np.array([r.transitions["state"][0, trainer.task.goal_dim:] for r in results])
+    assert len(np.unique(np.round(begins, 6), axis=0)) == len(results)  # none at home

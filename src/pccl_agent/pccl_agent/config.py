@@ -263,9 +263,6 @@ class TrainConfig:
         if self.num_arms > 1 and self.transport != "inproc":
             raise ValueError("num_arms > 1 needs transport 'inproc': over ROS the trainer "
                              "drives one arm (add --set train.num_arms=1)")
-        if self.num_arms > 1 and self.random_start_fraction > 0:
-            raise ValueError("random_start_fraction needs num_arms 1 (batched arms start "
-                             "at the initial pose)")
         if not 0.0 <= self.random_start_fraction <= 1.0:  # also refuses NaN
             raise ValueError(f"random_start_fraction must be in [0, 1], got "
                              f"{self.random_start_fraction}")

@@ -114,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "run record (docs/results/runs/<grid>/<run>: its policy.pt and "
                         "config.yaml) or a checkpoint file with config.yaml beside it "
                         "(default: the shipped policy, pccl_agent/policies/"
-                        f"{SHIPPED_POLICY}: the precise recipe's best seed)")
+                        f"{SHIPPED_POLICY}: seed 0 of the any-pose recipe)")
     p.add_argument("--epsilon", type=float, default=None,
                    help="success precision (m and rad), also the policy's UVFA input "
                         "(default: the run's final precision e_m)")

@@ -250,6 +250,15 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     ANY_POSE_ROW + "+standin-training+true-pose-reward": (
         "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", *_STANDIN_TRAINING,
                           "train.reward_on_true_pose=true")),
+    # ... with half the training episodes starting from a random reachable pose: serve
+    # reaches each goal from wherever the last one left the arm.
+    ANY_POSE_ROW + "+random-start-0.5": (
+        "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01",
+                          "train.random_start_fraction=0.5")),
+    ANY_POSE_ROW + "+standin-training+true-pose-reward+random-start-0.5": (
+        "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", *_STANDIN_TRAINING,
+                          "train.reward_on_true_pose=true",
+                          "train.random_start_fraction=0.5")),
     # Its sparse twin (the paper grid's other reward): no log penalty, the bounded TD target.
     "sparse-any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01+clip-q": (
         "sparse", "pccl", (*(item for item in _ANY_POSE_IK if item != "task.dense_shape=log"),

@@ -9,7 +9,7 @@ from __future__ import annotations
 from importlib.resources import files
 from pathlib import Path
 
-SHIPPED_POLICY = "precise-dense-s1"
+SHIPPED_POLICY = "any-pose-dense-s0"
 """The folder under ``pccl_agent/policies/`` that ``serve`` uses by default."""
 
 

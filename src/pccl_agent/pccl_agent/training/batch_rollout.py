@@ -38,11 +38,14 @@ class ArmBatch(Protocol):
 
 def run_episodes(task: ReachTask, agent: DDPG, arms: ArmBatch, goals: list[Goal],
                  epsilon: float, explore: bool, rng: np.random.Generator | None,
-                 collect: bool, reward_on_true_pose: bool = False) -> list[EpisodeResult]:
+                 collect: bool, reward_on_true_pose: bool = False,
+                 start_joints: list[np.ndarray | None] | None = None) -> list[EpisodeResult]:
     """One episode per goal, arm i towards ``goals[i]`` (len(goals) <= arms.n), from the
     reset pose until success at ``epsilon`` or the horizon; results in goal order. With
     ``reward_on_true_pose`` rewards, done and success are judged on the arms' true tool
-    poses, while an arm still stops at its first reading within ``epsilon``."""
+    poses, while an arm still stops at its first reading within ``epsilon``. With
+    ``start_joints`` (one entry per goal, None for the reset pose) the arms are first
+    driven there (``move_batch_to_joints``); those moves are not part of the episodes."""
     k = len(goals)
     if not 1 <= k <= arms.n:
         raise ValueError(f"need 1..{arms.n} goals for {arms.n} arms, got {k}")
@@ -50,6 +53,10 @@ def run_episodes(task: ReachTask, agent: DDPG, arms: ArmBatch, goals: list[Goal]
     desired7 = np.stack([np.concatenate([g.position, g.quat_xyzw]) for g in goals])  # (k, 7)
     goal_vec = task.encode_pose(desired7)  # (k, goal_dim)
     reading = arms.reset(np.arange(k))
+    if start_joints is not None and any(q is not None for q in start_joints):
+        targets = np.stack([reading.joint_positions[i] if q is None else np.asarray(q)
+                            for i, q in enumerate(start_joints)])
+        reading = move_batch_to_joints(arms, reading, targets, task.config.action_scale)
     joints, pose7 = reading.joint_positions, reading.pose7  # (k, 6), (k, 7)
     state_vec = np.concatenate([task.encode_pose(pose7), joints], axis=1)  # (k, state_dim)
     fields = replay_fields(task)
@@ -91,3 +98,17 @@ def run_episodes(task: ReachTask, agent: DDPG, arms: ArmBatch, goals: list[Goal]
     return [EpisodeResult(bool(success[i]), int(steps[i]), float(d_pos[i]), float(d_orient[i]),
                           {name: arr[i, :steps[i]] for name, arr in store.items()})
             for i in range(k)]
+
+
+def move_batch_to_joints(arms: ArmBatch, reading: BatchReading, targets: np.ndarray,
+                         max_step: float) -> BatchReading:
+    """Drive arms 0..k-1 from ``reading`` to the joint angles ``targets`` (k, 6) in straight
+    joint moves of at most ``max_step`` rad per joint, all arms together (one already there
+    gets zero increments), as ``rollout.move_to_joints`` does for one arm; the number of
+    moves is fixed up front by the largest gap, so a lagging arm cannot keep it looping."""
+    indices = np.arange(len(targets))
+    gap = float(np.max(np.abs(targets - reading.joint_positions)))
+    for _ in range(int(np.ceil(gap / max_step - 1e-9))):
+        reading = arms.step(indices, np.clip(targets - reading.joint_positions,
+                                             -max_step, max_step))
+    return reading

@@ -165,17 +165,23 @@ class Trainer:
                                        start_joints=self._start_joints())
             return
         goals = [self.goal_sampler.sample() for _ in range(count)]
-        yield from self._batched_episodes(goals, epsilon, explore=True, collect=True)
+        starts = [self._start_joints() for _ in goals]
+        yield from self._batched_episodes(goals, epsilon, explore=True, collect=True,
+                                          start_joints=starts)
 
     def _batched_episodes(self, goals: list[Goal], epsilon: float, explore: bool,
-                          collect: bool) -> list[EpisodeResult]:
-        """``goals`` in chunks of ``num_arms`` on the arm batch (in-process: never silent)."""
+                          collect: bool, start_joints: list[np.ndarray | None] | None = None
+                          ) -> list[EpisodeResult]:
+        """``goals`` in chunks of ``num_arms`` on the arm batch (in-process: never silent),
+        from ``start_joints`` where given (None entries: the initial pose)."""
         n = self.arm_batch.n
+        starts = start_joints or [None] * len(goals)
         return [result for i in range(0, len(goals), n)
                 for result in run_episodes(
                     self.task, self.agent, self.arm_batch, goals[i:i + n], epsilon, explore,
                     self.explore_rng, collect,
-                    reward_on_true_pose=collect and self.config.train.reward_on_true_pose)]
+                    reward_on_true_pose=collect and self.config.train.reward_on_true_pose,
+                    start_joints=starts[i:i + n])]
 
     def _start_joints(self) -> np.ndarray | None:
         """A random start pose for the next training episode, or None (the initial pose).

@@ -1,24 +1,25 @@
 train:
-  epochs: 1500
+  epochs: 300
   episodes_per_epoch: 10
-  eval_every: 50
+  eval_every: 10
   eval_goals: 100
-  seed: 1
+  seed: 0
   transport: inproc
   arm_mode: kinematic
   buffer_size: 5000000
-  checkpoint_every: 10
-  persist_replay: false
-  run_dir: runs/experiments/paper-precise-1500ep/dense-pccl-s1
+  checkpoint_every: 100
+  persist_replay: true
+  run_dir: /tmp/grid-ik/ablations-300ep/log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01-s0
   arm_timeout_s: 10.0
   curriculum_timeout_s: 10.0
   discovery_timeout_s: 30.0
   arm_recovery_timeout_s: 120.0
+  num_arms: 10
   random_start_fraction: 0.0
-  retry_failed_goal_fraction: 0.0
+  position_noise_std: 0.0
+  actuation_delay_s: 0.0
   lockstep_busy_poll_s: 0.002
   pin_cpus: false
-  first_branch_goal_fraction: 0.0
   max_node_restarts: 3
   spawn_nodes: true
   namespace: ''
@@ -33,30 +34,30 @@ task:
   orientation_distance: geodesic
   encoding: rpy
   max_steps: 100
-  wrist_coupling: true
-  wrist_coupling_rule: planar
+  wrist_coupling: false
+  wrist_coupling_rule: paper
   action_scale: 0.5235987755982988
   goal_error_features: true
   goal_error_clip: 20.0
   goal_error_units: direction
   step_scaling: goal_distance
-  step_gain: 0.25
+  step_gain: 1.0
   min_step: 0.001
-  wrist_catch_up: step
-  action_power: 1.0
+  jacobian_step_features: false
+  jacobian_damping: 0.05
+  ik_step_features: true
 ddpg:
   gamma: 0.98
   tau: 0.01
   actor_lr: 0.0001
   critic_lr: 0.001
   hidden:
-  - 512
   - 256
-  - 64
-  batch_size: 128
+  - 256
+  batch_size: 256
   action_noise: 0.1
   random_action_prob: 0.3
-  updates_per_epoch: 64
+  updates_per_epoch: 32
   normalize_inputs: false
   norm_clip: 5.0
   norm_eps: 0.01
@@ -66,11 +67,13 @@ ddpg:
   target_noise_clip: 0.5
   policy_delay: 2
   sac_init_alpha: 0.1
+  clip_target_q: false
+  target_q_max: 1.0
 curriculum:
   kind: power
   e0: 0.15
-  em: 0.02
-  decay_epochs: 500
+  em: 0.01
+  decay_epochs: 100
   alpha: 0.8
   steps: 5
   adaptive_target: 0.5
@@ -91,11 +94,14 @@ goals:
   - 3.141592653589793
   - 3.141592653589793
   - 3.141592653589793
-  wrist_coupling: true
-  wrist_coupling_rule: planar
+  wrist_coupling: false
+  wrist_coupling_rule: paper
   table_height: 0.0
   min_clearance: 0.05
   max_tries: 10000
+  top_down_fraction: 0.25
+  side_fraction: 0.25
+  approach_cone: 0.2617993877991494
 replay:
   her_strategy: none
   her_k: 4
