@@ -1,15 +1,16 @@
 """Benchmark: training end to end, in env steps per second, beside the simulator's ceiling.
 
-For each arm mode (kinematic, dynamic) and arm count N (1 and the fast recipe's 10), a
-precise-preset trainer runs ``--epochs`` epochs in process (after one warm-up epoch) and
-the table gives: env steps/s of the whole epoch (rollouts + replay + updates), where the
-epoch's time goes (rollouts with their replay writes, updates), one 100-goal evaluation,
-and the ratio of the end-to-end rate to the bare simulator's (``UR5eSim.step`` with no FK,
-no policy, no learner: the ceiling). Rows run in interleaved rounds so a noisy neighbour
-hits all alike; each figure is the median round.
+For each arm mode (kinematic, dynamic) and arm count N (1 and the default preset's 10), a
+trainer of ``--preset`` (default: the default preset, any-pose) runs ``--epochs`` epochs
+in process (after one warm-up epoch) and the table gives: env steps/s of the whole epoch
+(rollouts + replay + updates), where the epoch's time goes (rollouts with their replay
+writes, updates), one 100-goal evaluation, and the ratio of the end-to-end rate to the
+bare simulator's (``UR5eSim.step`` with no FK, no policy, no learner: the ceiling). Rows
+run in interleaved rounds so a noisy neighbour hits all alike; each figure is the median
+round.
 
     .venv/bin/python benchmarks/bench_train.py
-    .venv/bin/python benchmarks/bench_train.py --modes kinematic --hidden 256,256
+    .venv/bin/python benchmarks/bench_train.py --preset precise --hidden 512,256,64
 """
 
 from __future__ import annotations
@@ -22,19 +23,27 @@ from pathlib import Path
 
 import numpy as np
 
-from pccl_agent.config import ExperimentConfig, apply_overrides, preset_overrides
+from pccl_agent.config import (
+    DEFAULT_PRESET,
+    PRESETS,
+    ExperimentConfig,
+    apply_overrides,
+    preset_overrides,
+)
 from pccl_agent.training.trainer import ScheduleEpsilon, Trainer
 from pccl_agent.transports.inprocess import make_inprocess_arm, make_inprocess_arm_batch
 from pccl_sim_bridge.simulator import SimConfig, UR5eSim
 
 
-def make_trainer(mode: str, arms: int, hidden: tuple[int, ...], run_dir: Path) -> Trainer:
+def make_trainer(preset: str, mode: str, arms: int, hidden: tuple[int, ...] | None,
+                 run_dir: Path) -> Trainer:
     config = ExperimentConfig()
-    apply_overrides(config, preset_overrides("precise"))
+    apply_overrides(config, preset_overrides(preset))
     apply_overrides(config, {"train": {"transport": "inproc", "arm_mode": mode,
                                        "num_arms": arms, "buffer_size": 200_000,
-                                       "persist_replay": False},
-                             "ddpg": {"hidden": list(hidden)}})
+                                       "persist_replay": False}})
+    if hidden is not None:
+        apply_overrides(config, {"ddpg": {"hidden": list(hidden)}})
     config.validate()
     sim = SimConfig(mode=mode, seed=0)
     batch = make_inprocess_arm_batch(sim, arms) if arms > 1 else None
@@ -89,13 +98,16 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=3, help="interleaved rounds (median)")
     p.add_argument("--arms", default="1,10", help="arm counts N to compare")
     p.add_argument("--modes", default="kinematic,dynamic")
-    p.add_argument("--hidden", default="512,256,64",
-                   help="actor/critic hidden sizes (default: the preset's, Table I)")
+    p.add_argument("--preset", choices=sorted(PRESETS), default=DEFAULT_PRESET,
+                   help="the recipe trained (default %(default)s)")
+    p.add_argument("--hidden", default=None,
+                   help="actor/critic hidden sizes, e.g. 256,256 (default: the preset's)")
     args = p.parse_args()
-    hidden = tuple(int(h) for h in args.hidden.split(","))
+    hidden = None if args.hidden is None else tuple(int(h) for h in args.hidden.split(","))
     rows = [(mode, int(n)) for mode in args.modes.split(",") for n in args.arms.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
-        trainers = {row: make_trainer(*row, hidden, Path(tmp) / f"{row[0]}-{row[1]}")
+        trainers = {row: make_trainer(args.preset, *row, hidden,
+                                      Path(tmp) / f"{row[0]}-{row[1]}")
                     for row in rows}
         for trainer in trainers.values():
             trainer.train_epoch(0)  # warm-up: first allocations, first forward passes
@@ -105,8 +117,9 @@ def main() -> None:
                 results[row].append(time_epochs(trainer, args.epochs, 1 + r * args.epochs))
     ceilings = {mode: bare_ceiling(mode, 20_000 if mode == "kinematic" else 2_000)
                 for mode in {m for m, _ in rows}}
-    print(f"precise preset, hidden {hidden}, {args.epochs} epochs x {args.rounds} rounds "
-          "(median round)")
+    nets = next(iter(trainers.values())).config.ddpg.hidden
+    print(f"--preset {args.preset}, hidden {tuple(nets)}, {args.epochs} epochs x "
+          f"{args.rounds} rounds (median round)")
     print("| arm | N | env steps/s | s/epoch | rollouts s/epoch | updates s/epoch | "
           "100-goal eval s | bare sim steps/s | ratio |")
     print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")

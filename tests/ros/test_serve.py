@@ -118,7 +118,7 @@ def test_defaults_come_from_the_run(policy: TrainedPolicy) -> None:
 
 
 def test_standin_makes_the_sim_child_the_experiments_stand_in(policy: TrainedPolicy) -> None:
-    from pccl_agent.research.grids import REAL_ROBOT_STANDIN
+    from pccl_agent.config import REAL_ROBOT_STANDIN
     from pccl_agent.transports.graph import sim_node_args
 
     args = serve.build_parser().parse_args(["--checkpoint", "x", "--standin"])

@@ -44,6 +44,12 @@ def scaled_decay_epochs(reward: str, epochs: int) -> int:
     shape: how the experiment runner and the presets shorten the paper's protocol."""
     return max(1, round(PAPER_CURRICULUM[reward]["decay_epochs"] * epochs / PAPER_EPOCHS))
 
+REAL_ROBOT_STANDIN = {"arm_mode": "dynamic", "position_noise_std": 0.002,
+                      "actuation_delay_s": 0.05}
+"""Table III's 'real' column here: the dynamic arm (servos, gravity, settling), joint
+readings with Gaussian noise of 0.002 rad (about 2 mm at the tool) and a 50 ms dead time
+before each command starts moving. A stand-in, not a real UR5e."""
+
 DEFAULT_FINAL_PRECISION = ScheduleConfig().em
 """e_m, which the paper does not state: 5 cm / 0.05 rad (2.9 deg), FetchReach's threshold.
 Results are always reported on the ladder 0.01/0.02/0.05/0.10 besides e_m."""
@@ -211,7 +217,7 @@ class TrainConfig:
     lines that do not avoid the table: meant for simulated arms."""
     position_noise_std: float = 0.0
     """Simulated arms: Gaussian noise (rad) on every joint reading the agent gets, as the
-    stand-in evaluation (``research.grids.REAL_ROBOT_STANDIN``) has; 0 = exact readings.
+    stand-in evaluation (``REAL_ROBOT_STANDIN``) has; 0 = exact readings.
     With actuation_delay_s and arm_mode 'dynamic' the policy trains on the arm it is judged
     on. Not for an attached arm (spawn_nodes false): a real arm brings its own."""
     actuation_delay_s: float = 0.0

@@ -310,7 +310,7 @@ def sim_child_config(config: ExperimentConfig, args: argparse.Namespace,
     if args.arm_mode is not None:
         sim_config.train.arm_mode = args.arm_mode
     if args.standin:
-        from pccl_agent.research.grids import REAL_ROBOT_STANDIN
+        from pccl_agent.config import REAL_ROBOT_STANDIN
 
         sim_config.train.arm_mode = REAL_ROBOT_STANDIN["arm_mode"]
         sim_config.train.position_noise_std = REAL_ROBOT_STANDIN["position_noise_std"]

@@ -15,7 +15,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pccl_agent.apps.evaluate import DEFAULT_LADDER
-from pccl_agent.config import PAPER_EPOCHS, RETIRED_AT, scaled_decay_epochs
+from pccl_agent.config import (  # noqa: F401 - REAL_ROBOT_STANDIN: the grids' stand-in
+    PAPER_EPOCHS,
+    REAL_ROBOT_STANDIN,
+    RETIRED_AT,
+    scaled_decay_epochs,
+)
 from pccl_agent.research.recipes import (
     ABLATIONS,
     RECIPE_REVISIONS,
@@ -31,11 +36,6 @@ METHOD_LABEL = {"ddpg": "DDPG (fixed e_m)", "pccl": "PCCL-DDPG"}
 REWARDS = ("dense", "sparse")
 LADDER = ",".join(f"{e:g}" for e in DEFAULT_LADDER)
 """The precisions every final evaluation reports (``evaluate --ladder``), besides e_m."""
-REAL_ROBOT_STANDIN = {"arm_mode": "dynamic", "position_noise_std": 0.002,
-                      "actuation_delay_s": 0.05}
-"""Table III's 'real' column here: the dynamic arm (servos, gravity, settling), joint
-readings with Gaussian noise of 0.002 rad (about 2 mm at the tool) and a 50 ms dead time
-before each command starts moving. A stand-in, not a real UR5e."""
 EVAL_EPISODES = 100
 RESUME_SETS = ("train.persist_replay=true", "train.checkpoint_every=100")
 """Every grid run saves its replay buffer with each checkpoint, so a run stopped part-way
