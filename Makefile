@@ -24,8 +24,8 @@ chromium:
 	command -v chromium >/dev/null || { apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; }
 
-## Train the best measured recipe (train --preset precise) on the embedded simulator over
-## DDS (pass flags with ARGS="...").
+## Train the best measured recipe (train --preset any-pose: every tool pose, ten arms in
+## process) on the embedded simulator (pass flags with ARGS="...").
 train: $(STAMP)
 	$(PY) -m pccl_agent.apps.train $(ARGS)
 

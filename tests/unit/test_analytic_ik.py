@@ -20,6 +20,7 @@ import ur_analytic_ik
 from pccl_msgs_py.contract import JOINT_NAMES, POSITION_LIMITS
 from pccl_sim_bridge.analytic_ik import (
     DH_D,
+    BranchCache,
     fk_dh,
     ik_branches,
     ik_solutions,
@@ -311,3 +312,27 @@ def test_batched_nearest_of_an_unreachable_pose_is_the_reference() -> None:
     target, found = nearest_ik_within_limits(far[None], reference)
     assert not found[0]
     np.testing.assert_array_equal(target, reference)
+
+
+def test_the_branch_cache_gives_exactly_the_uncached_answer(kin: UR5eKinematics) -> None:
+    """Solved once per pose, then asked again from other joints (and with repeats and a
+    wrist-singular pose in the batch): bit for bit what nearest_ik_within_limits says."""
+    q = random_q(60, seed=15)
+    q[7, 4] = 0.0  # wrist_2 = 0: the singular pose is solved afresh with the reference
+    poses = poses_of(kin, q)[np.r_[0:60, 0:10]]  # ten poses twice in one batch
+    cache = BranchCache(max_poses=1000)
+    for seed in (16, 17):
+        reference = random_q(len(poses), seed=seed)
+        got = cache.nearest(poses, reference)
+        want = nearest_ik_within_limits(poses, reference)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+    assert len(cache) == 59  # every distinct pose but the singular one
+
+
+def test_the_branch_cache_starts_again_when_full(kin: UR5eKinematics) -> None:
+    cache = BranchCache(max_poses=10)
+    poses = poses_of(kin, random_q(25, seed=18))
+    for chunk in (poses[:8], poses[8:16], poses[16:]):
+        cache.nearest(chunk, random_q(len(chunk), seed=19))
+        assert len(cache) <= 10

@@ -171,7 +171,7 @@ def ik_solutions(position: np.ndarray, quat_xyzw: np.ndarray, *,
     Raises ValueError for a non-finite input, a wrong shape or a non-unit quaternion.
     """
     pose_bl = _validated_pose(position, quat_xyzw)
-    q, ok = ik_branches(pose_bl[None], np.array([wrist_3_if_singular], dtype=np.float64))
+    q, ok, _ = _ik_branches(pose_bl[None], np.array([wrist_3_if_singular], dtype=np.float64))
     return _unique_mod_2pi(q[0][ok[0]])
 
 
@@ -185,6 +185,14 @@ def ik_branches(poses_bl: np.ndarray, wrist_3_if_singular: np.ndarray
     singular. Batched so that a learner can ask for thousands of goals at once (the
     ``task.ik_step_features`` input); double roots are not merged here.
     """
+    q, ok, _ = _ik_branches(poses_bl, wrist_3_if_singular)
+    return q, ok
+
+
+def _ik_branches(poses_bl: np.ndarray, wrist_3_if_singular: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``ik_branches``, and a mask (B,) of the poses with a singular branch (whose wrist_3,
+    and so every joint but the first and fifth, came from ``wrist_3_if_singular``)."""
     poses_bl = np.asarray(poses_bl, dtype=np.float64)
     batch = poses_bl.shape[0]
     # Into the DH frames, where the closed form is written: T06 = B^-1 T_bl E^-1.
@@ -241,7 +249,7 @@ def ik_branches(poses_bl: np.ndarray, wrist_3_if_singular: np.ndarray
 
     q = wrap_to_pi(np.stack([q1, q2, q3, q4, q5, q6], axis=-1))
     ok = elbow_ok & reachable[:, None] & (_pose_residual(q, poses_bl) <= RESIDUAL_TOL)
-    return q, ok
+    return q, ok, singular.any(axis=1)
 
 
 def _representatives(q: np.ndarray, limits: np.ndarray) -> np.ndarray:
@@ -296,12 +304,66 @@ def nearest_ik_within_limits(poses_bl: np.ndarray, nearest_to: np.ndarray,
     """
     nearest_to = np.asarray(nearest_to, dtype=np.float64)
     q, exists = ik_branches(poses_bl, wrap_to_pi(nearest_to[:, 5]))
+    return _pick_nearest(q, exists, nearest_to, limits)
+
+
+def _pick_nearest(q: np.ndarray, exists: np.ndarray, nearest_to: np.ndarray,
+                  limits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Of branches ``q`` (B, 8, 6) where ``exists`` (B, 8), the in-limit one nearest
+    ``nearest_to`` (B, 6) per row, and whether there was one (else the reference)."""
     chosen, keep = _nearest_representatives(q, nearest_to, np.asarray(limits, dtype=np.float64))
     score = np.where(exists & keep, np.abs(chosen - nearest_to[:, None]).max(axis=-1), np.inf)
     rows = np.arange(len(score))
     pick = np.argmin(score, axis=1)
     found = np.isfinite(score[rows, pick])
     return np.where(found[:, None], chosen[rows, pick], nearest_to), found
+
+
+class BranchCache:
+    """``nearest_ik_within_limits`` that solves each distinct pose once.
+
+    A learner asks for the same goals over and over (every step of an episode, every
+    transition of it drawn from replay) from ever-changing joints; a pose's branches do
+    not depend on the joints, except at the wrist singularity, whose poses are solved
+    afresh each time. Holds up to ``max_poses`` poses (then starts again), ~0.5 kB each.
+    """
+
+    def __init__(self, max_poses: int = 100_000) -> None:
+        self.max_poses = max_poses
+        self._branches: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+    def __len__(self) -> int:
+        return len(self._branches)
+
+    def nearest(self, poses_bl: np.ndarray, nearest_to: np.ndarray,
+                limits: np.ndarray = POSITION_LIMITS) -> tuple[np.ndarray, np.ndarray]:
+        """The same (joints (B, 6), found (B,)) as ``nearest_ik_within_limits``."""
+        poses_bl = np.ascontiguousarray(poses_bl, dtype=np.float64)
+        nearest_to = np.asarray(nearest_to, dtype=np.float64)
+        keys = [pose.tobytes() for pose in poses_bl]
+        new = list(dict.fromkeys(k for k in keys if k not in self._branches))
+        fresh = np.zeros(len(keys), dtype=bool)
+        if new:
+            if len(self._branches) + len(new) > self.max_poses:
+                self._branches.clear()
+            where = {k: i for i, k in enumerate(keys)}
+            rows = [where[k] for k in new]
+            q, ok, singular = _ik_branches(poses_bl[rows], np.zeros(len(rows)))
+            for j, key in enumerate(new):
+                if not singular[j]:
+                    self._branches[key] = (q[j], ok[j])
+        q = np.empty((len(keys), 8, NUM_JOINTS))
+        exists = np.zeros((len(keys), 8), dtype=bool)
+        for i, key in enumerate(keys):
+            cached = self._branches.get(key)
+            if cached is None:
+                fresh[i] = True
+            else:
+                q[i], exists[i] = cached
+        if fresh.any():
+            q[fresh], exists[fresh] = ik_branches(poses_bl[fresh],
+                                                  wrap_to_pi(nearest_to[fresh, 5]))
+        return _pick_nearest(q, exists, nearest_to, limits)
 
 
 def _nearest_representatives(q: np.ndarray, ref: np.ndarray, limits: np.ndarray

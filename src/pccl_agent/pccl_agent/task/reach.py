@@ -23,7 +23,7 @@ from pccl_agent.task.rotations import (
 from pccl_agent.task.wrist import WRIST_COUPLING_RULES, coupled_wrist_1
 from pccl_msgs_py.arm import ArmState
 from pccl_msgs_py.contract import MAX_STEP_RAD, NUM_JOINTS, POSITION_LIMITS
-from pccl_sim_bridge.analytic_ik import nearest_ik_within_limits
+from pccl_sim_bridge.analytic_ik import BranchCache
 from pccl_sim_bridge.jacobian import damped_least_squares, tool_jacobian
 
 REWARDS = ("dense", "sparse")
@@ -169,6 +169,7 @@ class ReachTask:
             self.obs_dim += NUM_JOINTS
         if self.config.ik_step_features:
             self.obs_dim += NUM_JOINTS
+        self._ik_branches = BranchCache()  # each goal solved once (ik_step)
         self.act_dim = NUM_JOINTS
 
     # -- encodings ---------------------------------------------------------------------
@@ -249,7 +250,7 @@ class ReachTask:
         poses[:, :3, :3] = quat_to_matrix(goal7[:, 3:])
         poses[:, :3, 3] = goal7[:, :3]
         poses[:, 3, 3] = 1.0
-        target, _ = nearest_ik_within_limits(poses, joints)
+        target, _ = self._ik_branches.nearest(poses, joints)
         step = (target - joints).reshape(*lead, NUM_JOINTS)
         return self._in_action_units(step, self.goal_error(state_vec, goal_vec))
 
