@@ -486,3 +486,14 @@ def test_ik_step_is_zero_at_the_goal_and_reaches_a_far_goal() -> None:
 def test_ik_step_features_need_the_free_wrist() -> None:
     with pytest.raises(ValueError, match="ik_step_features needs wrist_coupling false"):
         TaskConfig(wrist_coupling=True, ik_step_features=True).validate()
+
+
+def test_state_and_goal_are_the_leading_parts_of_the_uvfa_input() -> None:
+    task = ik_task(goal_error_features=True, goal_error_units="direction")
+    rng = np.random.default_rng(7)
+    tool = pose7(rng.normal(0, 0.3, 3), random_quats(rng, 1)[0])
+    state = np.concatenate([task.encode_pose(tool), rng.uniform(-2, 2, 6)])
+    goal = task.encode_pose(pose7(rng.normal(0, 0.3, 3), random_quats(rng, 1)[0]))
+    got_state, got_goal = task.state_and_goal(task.observation(state, goal, 0.02))
+    np.testing.assert_array_equal(got_state, state)
+    np.testing.assert_array_equal(got_goal, goal)

@@ -57,14 +57,10 @@ class ModelController:
     def __init__(self, task: Any, controller: str) -> None:
         self.task = task
         self._step = task.jacobian_step if controller == "dls" else task.ik_step
-        self._state_dim = task.state_dim
-        self._goal_dim = task.goal_dim
 
     def act(self, obs: np.ndarray, explore: bool = False,
             rng: np.random.Generator | None = None) -> np.ndarray:
-        state = obs[:self._state_dim]
-        goal = obs[self._state_dim:self._state_dim + self._goal_dim]
-        return self._step(state, goal)
+        return self._step(*self.task.state_and_goal(obs))
 
 
 class ModelPolicy:

@@ -46,15 +46,13 @@ class SB3Agent:
 
     def __init__(self, model: Any, task: Any) -> None:
         self.model = model
-        self._state_dim = task.state_dim
-        self._goal_dim = task.goal_dim
+        self.task = task
 
     def act(self, obs: np.ndarray, explore: bool = False,
             rng: np.random.Generator | None = None) -> np.ndarray:
-        state = obs[:self._state_dim]
-        goal = obs[self._state_dim:self._state_dim + self._goal_dim]
+        state, goal = self.task.state_and_goal(obs)
         action, _ = self.model.predict({"observation": state,
-                                        "achieved_goal": state[:self._goal_dim],
+                                        "achieved_goal": state[:self.task.goal_dim],
                                         "desired_goal": goal}, deterministic=True)
         return np.asarray(action, dtype=np.float64)
 

@@ -223,6 +223,11 @@ class ReachTask:
             parts.append(self.ik_step(state_vec, goal_vec))
         return np.concatenate(parts, axis=-1)
 
+    def state_and_goal(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The state (..., state_dim) and goal (..., goal_dim) parts of a UVFA input, for
+        controllers that act on them rather than on the whole input."""
+        return obs[..., :self.state_dim], obs[..., self.state_dim:self.state_dim + self.goal_dim]
+
     def jacobian_step(self, state_vec: np.ndarray, goal_vec: np.ndarray) -> np.ndarray:
         """(..., 6): the damped-least-squares joint step towards the goal, as the action
         in [-1, 1] that would make it under this task's step scale (jacobian_step_features)."""
