@@ -376,6 +376,22 @@ def test_jacobian_step_features_add_six_inputs_in_action_range() -> None:
                                                     0.02), batch[i], atol=1e-9)
 
 
+def follow_feature(task: ReachTask, start: np.ndarray, desired7: np.ndarray, steps: int,
+                   feature) -> tuple[np.ndarray, np.ndarray]:
+    """Take ``feature(state, goal_vec)`` as the action for ``steps`` steps on the kinematic
+    model (the task's own increments); the final joints and tool pose (7,)."""
+    kin = UR5eKinematics()
+    goal_vec = task.encode_pose(desired7)
+    q = np.array(start, dtype=np.float64)
+    for _ in range(steps):
+        pose = kin.fk(q)
+        tool7 = np.concatenate([pose.position, pose.quat_xyzw])
+        action = feature(np.concatenate([task.encode_pose(tool7), q]), goal_vec)
+        q = q + task.action_to_increment(action, q, tool7, desired7)
+    pose = kin.fk(q)
+    return q, np.concatenate([pose.position, pose.quat_xyzw])
+
+
 @pytest.mark.parametrize("step_scaling", ["fixed", "goal_distance"])
 def test_following_the_jacobian_step_converges_on_a_nearby_goal(step_scaling: str) -> None:
     """Taking the feature as the action (the task's own increments, the FK of the arm)
@@ -385,17 +401,9 @@ def test_following_the_jacobian_step_converges_on_a_nearby_goal(step_scaling: st
     start = np.array([0.2, -1.4, 1.5, -1.7, -1.5, 0.3])
     goal_pose = kin.fk(start + np.array([0.05, 0.04, -0.06, 0.05, 0.03, -0.04]))
     desired7 = np.concatenate([goal_pose.position, goal_pose.quat_xyzw])
-    goal_vec = task.encode_pose(desired7)
-    q = start.copy()
-    for _ in range(60):
-        pose = kin.fk(q)
-        tool7 = np.concatenate([pose.position, pose.quat_xyzw])
-        state = np.concatenate([task.encode_pose(tool7), q])
-        action = task.observation(state, goal_vec, 0.01)[-6:]
-        q = q + task.action_to_increment(action, q, tool7, desired7)
-    pose = kin.fk(q)
-    d_pos, d_orient = task.distances(np.concatenate([pose.position, pose.quat_xyzw]),
-                                     desired7)
+    _, tool7 = follow_feature(task, start, desired7, 60,
+                              lambda state, goal: task.observation(state, goal, 0.01)[-6:])
+    d_pos, d_orient = task.distances(tool7, desired7)
     assert d_pos < 1e-3 and d_orient < 1e-3
 
 
@@ -469,14 +477,7 @@ def test_ik_step_is_zero_at_the_goal_and_reaches_a_far_goal() -> None:
     goal_pose = kin.fk(goal_joints)
     desired7 = np.concatenate([goal_pose.position, goal_pose.quat_xyzw])
     goal_vec = task.encode_pose(desired7)
-    q = start.copy()
-    for _ in range(12):
-        pose = kin.fk(q)
-        tool7 = np.concatenate([pose.position, pose.quat_xyzw])
-        action = task.ik_step(np.concatenate([task.encode_pose(tool7), q]), goal_vec)
-        q = q + task.action_to_increment(action, q, tool7, desired7)
-    pose = kin.fk(q)
-    tool7 = np.concatenate([pose.position, pose.quat_xyzw])
+    q, tool7 = follow_feature(task, start, desired7, 12, task.ik_step)
     d_pos, d_orient = task.distances(tool7, desired7)
     assert d_pos < 1e-4 and d_orient < 1e-4
     state = np.concatenate([task.encode_pose(tool7), q])
