@@ -3,15 +3,16 @@
 Runs the trained actor without exploration on the in-process simulator, N goals per
 precision (the same N goals for every precision), and reports for each epsilon the success
 rate, the mean and median final position error (m) and orientation error (rad), and the
-mean number of steps of the successful episodes. Epsilon is both the UVFA input and the
-success threshold, as in training; an episode ends at its first success. With sensor noise
-(--position-noise-std) the policy acts on noisy readings, but success and errors are judged
-on the tool's true pose.
+mean number of steps of the successful episodes. An episode asks the policy for the
+run's aim (``task.aim_fraction`` x epsilon: its epsilon input and the stop test, 1 x by
+default, as in training) and ends at the first reading within it; success and errors are
+judged at epsilon on the final pose. With sensor noise (--position-noise-std) the policy
+acts on noisy readings, but success and errors are judged on the tool's true pose.
 
 Goals come from the run's goal sampler config with the seed stream the trainer evaluates
 on (seed + 1000003): with --seed equal to the run's seed, --episodes equal to its
-eval_goals, --epsilon its e_m, the run's arm mode and no joint noise, the success rate is
-the run's last eval_success.
+eval_goals, --epsilon its e_m, the run's arm mode, no joint noise and an aim fraction of
+1, the success rate is the run's last eval_success.
 
 With --record-bag DIR every episode is also written to a rosbag2 MCAP recording (joint
 states, tool pose, goal, commands, epsilon and reach results, on the episode's own time: one
@@ -103,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Gaussian noise on the reported joint angles (default 0)")
     p.add_argument("--actuation-delay", type=float, default=0.0, metavar="S",
                    help="dynamic arm: dead time before each command moves (default 0)")
+    p.add_argument("--aim-fraction", type=float, default=None, metavar="F",
+                   help="ask the policy for F x epsilon and stop there, judged at epsilon "
+                        "(0 < F <= 1; default: the run's task.aim_fraction)")
     p.add_argument("--seed", type=int, default=0,
                    help="goal seed (default 0); the run's seed gives the trainer's eval goals")
     p.add_argument("--json", metavar="OUT.json", help="also write the results as JSON")
@@ -123,20 +127,20 @@ def evaluate_policy(policy: Any, goals: list, arm: Any, epsilons: list[float],
     true_pose = getattr(arm, "true_tool_pose7", None)
     if recorder is not None:
         arm = recorder.wrap(arm)
+    task = policy.task
     rungs = []
     for eps in epsilons:
         results = []
         for goal in goals:
-            r = run_episode(policy.task, policy.agent, arm, goal, eps, explore=False,
+            r = run_episode(task, policy.agent, arm, goal, task.aim(eps), explore=False,
                             rng=None, collect=False)
             if true_pose is not None:
                 # With sensor noise the policy stops when it *believes* it is there (or runs
                 # out of steps); success and errors are judged on where the tool really is.
                 desired7 = np.concatenate([goal.position, goal.quat_xyzw])
-                d_pos, d_orient = (float(d) for d in policy.task.distances(true_pose(),
-                                                                            desired7))
+                d_pos, d_orient = (float(d) for d in task.distances(true_pose(), desired7))
                 r.final_pos_err, r.final_orient_err = d_pos, d_orient
-                r.success = d_pos <= eps and d_orient <= eps
+            r.success = r.final_pos_err <= eps and r.final_orient_err <= eps
             if recorder is not None:
                 recorder.write_all([goal], eps, [r], policy.task.config.max_steps)
             results.append(r)
@@ -204,6 +208,8 @@ def _evaluate(argv: list[str] | None) -> int:
         return fail(f"--position-noise-std must be >= 0, got {args.position_noise_std}")
     if not (math.isfinite(args.actuation_delay) and 0 <= args.actuation_delay <= 1.0):
         return fail(f"--actuation-delay must be in [0, 1] s, got {args.actuation_delay}")
+    if args.aim_fraction is not None and not 0 < args.aim_fraction <= 1:  # refuses NaN
+        return fail(f"--aim-fraction must be in (0, 1], got {args.aim_fraction}")
     try:
         if args.record_bag is not None:
             check_new_bag(args.record_bag)
@@ -222,6 +228,8 @@ def _evaluate(argv: list[str] | None) -> int:
     except CheckpointError as exc:
         return fail(f"cannot load the policy: {exc}")
     config = policy.config
+    if args.aim_fraction is not None:
+        config.task.aim_fraction = args.aim_fraction  # validated above; policy.task reads it
     headline = config.final_precision if args.epsilon is None else float(args.epsilon)
     epsilons = sorted({headline, *(e for e in ladder if not math.isclose(e, headline))})
     arm_mode = args.arm_mode or config.train.arm_mode
@@ -251,7 +259,8 @@ def _evaluate(argv: list[str] | None) -> int:
           f"{config.task.encoding})")
     print(f"{args.episodes} goals (seed {args.seed}), arm {arm_mode}, joint noise "
           f"{args.position_noise_std:g} rad, actuation delay {args.actuation_delay:g} s, "
-          f"greedy policy; * = --epsilon (default e_m)")
+          f"greedy policy aiming at {config.task.aim_fraction:g} x epsilon; "
+          f"* = --epsilon (default e_m)")
     print(format_table(rungs, headline))
     if args.json:
         report = {
@@ -262,6 +271,7 @@ def _evaluate(argv: list[str] | None) -> int:
             "arm_mode": arm_mode,
             "position_noise_std": args.position_noise_std,
             "actuation_delay_s": args.actuation_delay,
+            "aim_fraction": config.task.aim_fraction,
             "final_precision": config.final_precision,
             "epsilon": headline,
             "reward": config.task.reward,

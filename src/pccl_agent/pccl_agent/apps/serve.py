@@ -2,8 +2,9 @@
 
 Listens on ``pccl/goal`` (geometry_msgs/PoseStamped), reaches each accepted goal with the
 run's greedy policy from wherever the arm is (no reset between goals unless
---reset-each-goal), until success at --epsilon (default: the run's e_m; it is also the UVFA
-input) or --max-steps steps (default: the run's episode length), and publishes one
+--reset-each-goal), until its reading is within the aim (--aim-fraction x --epsilon; the
+aim is the policy's UVFA input; defaults: the run's task.aim_fraction and e_m) or
+--max-steps steps (default: the run's episode length), and publishes one
 ``pccl/reach_result`` per goal received. ``--arm sim`` starts a MuJoCo ``sim_node`` as a
 child process (a venv has no ``launch``; its log goes to --log-dir) and ends it on exit;
 ``--arm attach`` drives whatever arm node serves the contract in the namespace (sim_node,
@@ -118,6 +119,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epsilon", type=float, default=None,
                    help="success precision (m and rad), also the policy's UVFA input "
                         "(default: the run's final precision e_m)")
+    p.add_argument("--aim-fraction", type=float, default=None, metavar="F",
+                   help="ask the policy for F x epsilon and stop when the reading is "
+                        "there, so reading noise inside the margin cannot end a reach "
+                        "short of epsilon (0 < F <= 1; default: the run's "
+                        "task.aim_fraction)")
     p.add_argument("--max-steps", type=int, default=None,
                    help="step budget per goal (default: the run's task.max_steps)")
     p.add_argument("--arm", choices=ARMS, default="sim",
@@ -181,6 +187,8 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise ValueError(f"--epsilon must be a finite number > 0, got {args.epsilon}")
     if args.max_steps is not None and args.max_steps < 1:
         raise ValueError(f"--max-steps must be >= 1, got {args.max_steps}")
+    if args.aim_fraction is not None and not 0 < args.aim_fraction <= 1:  # refuses NaN
+        raise ValueError(f"--aim-fraction must be in (0, 1], got {args.aim_fraction}")
     if args.queue_size < 1:
         raise ValueError(f"--queue-size must be >= 1, got {args.queue_size}")
     for flag in ("arm_timeout", "discovery_timeout"):
@@ -364,6 +372,8 @@ def main(argv: list[str] | None = None) -> int:
         policy = load_policy(shipped_policy_dir() if shipped else args.checkpoint)
     except (CheckpointError, FileNotFoundError) as exc:
         return fail(f"cannot load the policy: {exc}")
+    if args.aim_fraction is not None:
+        policy.config.task.aim_fraction = args.aim_fraction  # policy.task reads it
     try:
         validator = GoalValidator(resolve_workspace(args, policy.config))
     except ValueError as exc:
@@ -424,7 +434,8 @@ def _serve(policy: TrainedPolicy, validator: GoalValidator, settings: ServeSetti
                  "--checkpoint serves another)" if args.checkpoint is None
                  else str(policy.checkpoint_path))
         log.info(f"serving {which} (epoch {policy.epoch}) on "
-                 f"{ros.node.resolve_topic_name(GOAL_TOPIC)}: epsilon {settings.epsilon:g}, "
+                 f"{ros.node.resolve_topic_name(GOAL_TOPIC)}: epsilon {settings.epsilon:g} "
+                 f"(aiming at {policy.task.aim(settings.epsilon):g}), "
                  f"max {settings.max_steps} steps, goal policy {settings.goal_policy}, arm "
                  f"{args.arm}; reach {env.min_reach:.3f}..{validator.max_reach:.3f} m from "
                  f"the shoulder{tilt_rule(validator.config.max_tool_axis_tilt)}")

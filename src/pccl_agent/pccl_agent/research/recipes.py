@@ -242,6 +242,11 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     # needs many small ones, each a chance for a noisy reading to stop the reach short
     # (the closed-form reference: 0.80 at 1 cm on the stand-in at gain 0.25, 1.00 at 1).
     ANY_POSE_ROW: ("dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01")),
+    # ... deployed aiming at 0.6 x epsilon (task.aim_fraction; training is unchanged): a
+    # reach stops when the reading is within 6 mm / 0.006 rad and is judged at 1 cm, so the
+    # stand-in's reading noise (~0.005 rad at the tool) cannot end it short of the tolerance.
+    ANY_POSE_ROW + "+aim-0.6": (
+        "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", "task.aim_fraction=0.6")),
     # ... trained on the arm it is judged on (research.grids.REAL_ROBOT_STANDIN).
     ANY_POSE_ROW + "+standin-training": (
         "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", *_STANDIN_TRAINING)),

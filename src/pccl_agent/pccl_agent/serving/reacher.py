@@ -6,8 +6,10 @@ it does not reset: it first asks the arm for its current state with a zero incre
 answer one without moving) and starts there, the way a grasp or push system chains poses.
 ``reset_each_goal`` restores the training start (the paper's initial pose) before each goal.
 
-Epsilon is both the UVFA input and the success threshold, as in training. A goal the arm
-is already within epsilon of succeeds after 0 steps.
+The policy is asked for the task's aim (``task.aim_fraction`` x epsilon; 1 x by default,
+as in training): it is the UVFA input and the stop test on the arm's readings, and a goal
+the arm already reads within it succeeds after 0 steps. A reach is reported on epsilon
+itself: a reach that ends within epsilon but short of the aim (out of steps) is reached.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from pccl_msgs_py.arm import Arm, ArmState
 from pccl_msgs_py.contract import NUM_JOINTS
 
 REACHED, BUDGET_EXHAUSTED, PREEMPTED = "reached", "budget_exhausted", "preempted"
-"""How a reach ended: within epsilon, out of steps, or stopped for another goal."""
+"""How a reach ended: within epsilon, out of steps short of it, or stopped for another goal."""
 
 
 @dataclass(frozen=True)
@@ -64,16 +66,19 @@ class Reacher:
 
     def reach(self, desired7: np.ndarray, epsilon: float, max_steps: int | None = None,
               should_stop: Callable[[], bool] | None = None) -> ReachOutcome:
-        """Step towards ``desired7`` (7,) = position + unit quat xyzw until success at
-        ``epsilon``, ``max_steps`` steps, or ``should_stop()`` (asked before the first step
-        and after each step; the step in flight always completes)."""
+        """Step towards ``desired7`` (7,) = position + unit quat xyzw until the reading is
+        within the task's aim for ``epsilon`` (``ReachTask.aim``: the policy's epsilon input
+        and the stop test), ``max_steps`` steps, or ``should_stop()`` (asked before the
+        first step and after each step; the step in flight always completes). Success is
+        the final reading within ``epsilon`` itself."""
         task = self.policy.task
         desired7 = np.asarray(desired7, dtype=np.float64)
         budget = self.max_steps if max_steps is None else int(max_steps)
         if budget < 1:
             raise ValueError(f"max_steps must be >= 1, got {budget}")
         state = start = self.arm.reset() if self.reset_each_goal else self.current_state()
-        _, already = task.compute_reward(task.pose7(state), desired7, epsilon)
+        aim = task.aim(epsilon)
+        _, already = task.compute_reward(task.pose7(state), desired7, aim)
         success, steps = bool(already), 0
         if success:
             outcome = REACHED
@@ -87,7 +92,7 @@ class Reacher:
 
         if outcome == BUDGET_EXHAUSTED:
             for steps, rec in enumerate(
-                    reach_steps(task, act, self.arm, state, desired7, epsilon, budget), 1):
+                    reach_steps(task, act, self.arm, state, desired7, aim, budget), 1):
                 state, success = rec.next_state, rec.success
                 if success:
                     outcome = REACHED
@@ -96,4 +101,7 @@ class Reacher:
                     outcome = PREEMPTED  # (a stop asked on the last step changes nothing)
                     break
         d_pos, d_orient = (float(d) for d in task.distances(task.pose7(state), desired7))
+        success = d_pos <= epsilon and d_orient <= epsilon
+        if success and outcome == BUDGET_EXHAUSTED:
+            outcome = REACHED  # inside the tolerance, if not inside the aim
         return ReachOutcome(outcome, success, steps, d_pos, d_orient, state, start)

@@ -110,6 +110,13 @@ class TaskConfig:
     joint space, so the policy learns the closed-loop motion (speed near the goal, the
     dynamic arm's lag and noise) rather than the inverse kinematics. Needs all six joints
     free (task.wrist_coupling false)."""
+    aim_fraction: float = 1.0
+    """Deployment (evaluation and serving; training ignores it): a reach for a precision
+    epsilon asks the policy for aim_fraction * epsilon (its epsilon input and the stop test
+    on the arm's readings) and is judged at epsilon. Noisy joint readings make the first
+    reading inside epsilon a poor witness of the true pose (the stand-in's 0.002 rad per
+    joint is ~0.005 rad at the tool, half of 0.01): aiming inside the tolerance leaves that
+    noise a margin. 1 = the paper's rule, stop at the first reading within epsilon."""
 
     def validate(self) -> None:
         """Raise ValueError naming the first invalid field."""
@@ -148,6 +155,8 @@ class TaskConfig:
             raise ValueError(f"min_step must be in (0, action_scale], got {self.min_step}")
         if not (math.isfinite(self.jacobian_damping) and self.jacobian_damping > 0):
             raise ValueError(f"jacobian_damping must be > 0, got {self.jacobian_damping}")
+        if not 0.0 < self.aim_fraction <= 1.0:  # also refuses NaN
+            raise ValueError(f"aim_fraction must be in (0, 1], got {self.aim_fraction}")
         if self.ik_step_features and self.wrist_coupling:
             raise ValueError("ik_step_features needs wrist_coupling false: a coupled wrist_1 "
                              "cannot follow an IK solution's own wrist_1")
@@ -171,6 +180,11 @@ class ReachTask:
             self.obs_dim += NUM_JOINTS
         self._ik_branches = BranchCache()  # each goal solved once (ik_step)
         self.act_dim = NUM_JOINTS
+
+    def aim(self, epsilon: float) -> float:
+        """The precision a reach for ``epsilon`` asks of the policy and stops at
+        (``TaskConfig.aim_fraction``); the reach is still judged at ``epsilon``."""
+        return float(epsilon) * self.config.aim_fraction
 
     # -- encodings ---------------------------------------------------------------------
     def encode_pose(self, pose7: np.ndarray) -> np.ndarray:
