@@ -34,19 +34,15 @@ from push_and_grasp_client import (
     summary,
 )
 
-from pccl_agent.task.goals import GoalSampler, GoalSamplerConfig
-
-APPROACHES = {"top-down": {"top_down_fraction": 1.0}, "side": {"side_fraction": 1.0}}
+from pccl_agent.task.goals import GRASP_APPROACHES as APPROACHES
+from pccl_agent.task.goals import grasp_goals
 
 
 def grasp_poses(count: int, seed: int) -> list[Waypoint]:
     """``count`` poses of each approach, from the any-pose goal sampler (all joints free)."""
     poses = []
-    for offset, (approach, fractions) in enumerate(APPROACHES.items()):
-        sampler = GoalSampler(GoalSamplerConfig(wrist_coupling=False, **fractions),
-                              seed=seed + offset)
-        for i in range(count):
-            goal = sampler.sample()
+    for approach, goals in grasp_goals(count, seed).items():
+        for i, goal in enumerate(goals):
             poses.append(Waypoint(approach, f"{approach} {i + 1}",
                                   tuple(round(float(q), 6) for q in goal.joint_positions),
                                   tuple(float(p) for p in goal.position),

@@ -64,6 +64,7 @@ MUJOCO_FREE_MODULES = (
     "pccl_agent.research.recipes",
     "pccl_agent.research.run_records",
     "pccl_agent.research.dls_baseline",
+    "pccl_agent.research.grasp_eval",
     "pccl_agent.research.sb3_peer",
     "pccl_agent.research.ray_options",
     "pccl_agent.research.search_report",

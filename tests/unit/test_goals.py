@@ -13,6 +13,7 @@ from pccl_agent.task.goals import (
     DEFAULT_SAMPLING_UPPER,
     GoalSampler,
     GoalSamplerConfig,
+    grasp_goals,
 )
 from pccl_agent.task.wrist import couple_wrist, on_first_branch, paper_wrist_1
 from pccl_msgs_py.contract import PAPER_INITIAL_POSE, POSITION_LIMITS
@@ -301,3 +302,17 @@ def test_bad_approach_settings_are_refused(fields: dict, match: str) -> None:
 def test_approach_goals_need_the_wrist_coupling_off() -> None:
     with pytest.raises(ValueError, match="wrist_coupling false"):
         GoalSamplerConfig(top_down_fraction=0.5).validate()
+
+
+def test_grasp_goals_are_count_top_down_then_count_side_poses_seeded() -> None:
+    kin = UR5eKinematics()
+    goals = grasp_goals(5, seed=2, kinematics=kin)
+    assert list(goals) == ["top-down", "side"] and all(len(g) == 5 for g in goals.values())
+    down, side = (_approach_axes(goals[k], kin)[:, 2] for k in ("top-down", "side"))
+    cone = GoalSamplerConfig().approach_cone
+    assert np.all(down <= -math.cos(cone) + 1e-9)
+    assert np.all(np.abs(side) <= math.sin(cone) + 1e-9)
+    again = grasp_goals(5, seed=2, kinematics=kin)
+    for approach, approach_goals in goals.items():
+        for a, b in zip(approach_goals, again[approach], strict=True):
+            np.testing.assert_array_equal(a.joint_positions, b.joint_positions)

@@ -176,3 +176,21 @@ def _frame_with_z(z_axis: np.ndarray, roll: float) -> np.ndarray:
     y = np.cross(z, x)
     c, s = math.cos(roll), math.sin(roll)
     return np.column_stack([c * x + s * y, -s * x + c * y, z])
+
+
+GRASP_APPROACHES: dict[str, dict[str, float]] = {"top-down": {"top_down_fraction": 1.0},
+                                                 "side": {"side_fraction": 1.0}}
+"""The two approaches a grasp or push planner asks for first, as sampler settings."""
+
+
+def grasp_goals(count: int, seed: int,
+                kinematics: UR5eKinematics | None = None) -> dict[str, list[Goal]]:
+    """``count`` goals of each approach in ``GRASP_APPROACHES`` (all six joints free),
+    approach i drawn with seed ``seed + i``: what ``examples/grasp_client.py`` sends and
+    ``research.grasp_eval`` reaches."""
+    out = {}
+    for offset, (approach, fractions) in enumerate(GRASP_APPROACHES.items()):
+        sampler = GoalSampler(GoalSamplerConfig(wrist_coupling=False, **fractions),
+                              kinematics, seed=seed + offset)
+        out[approach] = [sampler.sample() for _ in range(count)]
+    return out
