@@ -33,9 +33,11 @@ class SimConfig:
     """Most simulated seconds one step may take (s). Must cover a full pi/6 move within the
     velocity and acceleration limits (0.35 s at the defaults) plus settling."""
     timestep: float = 0.004
-    """Physics substep (s). 4 ms with the implicitfast integrator gave the same settling
-    (within 1e-3 rad on 100 % of random pi/6 steps) and the same velocity peak (2.30 rad/s)
-    as 2 ms, at half the substeps (measured, docs/benchmarks.md)."""
+    """Physics substep (s). Against a 0.5 ms reference (implicitfast integrator, 300 random
+    pi/6 steps, benchmarks/bench_timestep.py): up to 8 ms every step settles within ~1 mm
+    of the reference's end pose (the settle tolerance's own size), at 10 ms 4 % of steps no
+    longer settle and end 2 cm off. 4 ms keeps a factor of two from that edge, at half the
+    substeps of 2 ms (docs/benchmarks.md)."""
     substeps_per_check: int = 5
     """Substeps run in C between two settle checks; one setpoint update per check."""
     settle_position_tol: float = 1e-3
