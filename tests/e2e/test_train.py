@@ -292,7 +292,8 @@ def test_presets_resolve_below_config_flags_and_set(tmp_path: Path) -> None:
         any_pose.to_dict()
     assert not any_pose.task.wrist_coupling and not any_pose.goals.wrist_coupling
     assert any_pose.task.ik_step_features and any_pose.curriculum.em == 0.01
-    assert any_pose.train.epochs == 300 and any_pose.curriculum.decay_epochs == 100
+    assert any_pose.train.epochs == 600 and any_pose.curriculum.decay_epochs == 200
+    assert any_pose.task.aim_fraction == 0.6
     paper = train.resolve_config(train.build_parser().parse_args(["--preset", "paper"]))
     assert paper.task.step_scaling == "fixed" and paper.curriculum.em == 0.05
     assert paper.train.epochs == 3000 and paper.to_dict() != precise.to_dict()

@@ -19,11 +19,11 @@ REPO = Path(__file__).resolve().parents[2]
 
 PINNED_ROWS = {("precise", 2): {"dense": "precise-gain-0.25+log-reward+planar-wrist",
                                 "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"},
-               ("any-pose", 1): {
+               ("any-pose", 2): {
                    "dense": "log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step"
-                            "+gain-1+em-0.01",
+                            "+gain-1+em-0.01+aim-0.6",
                    "sparse": "sparse-any-pose+arms-10+hidden-256x256+batch-256x32+ik-step"
-                             "+gain-1+em-0.01+clip-q"}}
+                             "+gain-1+em-0.01+clip-q+aim-0.6"}}
 """The rows of each recipe's current revision. If this test fails because a recipe's rows
 changed, raise its ``RECIPE_REVISIONS`` entry and pin the new rows here: the new revision
 then trains (or copies) a grid of its own instead of meeting the old one's records."""

@@ -67,11 +67,11 @@ PRESETS: dict[str, dict[str, dict[str, Any]]] = {
     "any-pose": {
         "task": {"step_scaling": "goal_distance", "step_gain": 1.0,
                  "goal_error_features": True, "goal_error_units": "direction",
-                 "wrist_coupling": False, "ik_step_features": True},
+                 "wrist_coupling": False, "ik_step_features": True, "aim_fraction": 0.6},
         "goals": {"wrist_coupling": False, "top_down_fraction": 0.25, "side_fraction": 0.25},
         "ddpg": {"hidden": [256, 256], "batch_size": 256, "updates_per_epoch": 32},
         "curriculum": {"em": 0.01},
-        "train": {"num_arms": 10, "epochs": 300, "transport": "inproc"},
+        "train": {"num_arms": 10, "epochs": 600, "transport": "inproc"},
     },
 }
 """Named starting points for ``train --preset``: 'paper' is the paper's recipe (the
@@ -97,8 +97,12 @@ table, all six joints free (goals: a quarter top-down grasps, a quarter side gra
 rest uniform in joint space), to 1 cm / 0.01 rad: the step to the goal's nearest
 closed-form IK solution as an input (``task.ik_step_features``), the fine-motion step
 scale at gain 1 (the last step can land on the goal, which the noisy, lagging stand-in arm
-needs), ten arms, (256, 256) networks with 32 updates of 256 an epoch, 300 epochs: the
-ablation row ``recipes.ANY_POSE_ROW`` (docs/results/README.md, docs/training.md). Its ten
+needs), ten arms, (256, 256) networks with 32 updates of 256 an epoch, 600 epochs (the
+policies get decisive: ~7 steps to 1 cm instead of ~9 at 300), and deployed aiming at 0.6
+of the tolerance (``task.aim_fraction``: a reach stops on a reading within 6 mm / 0.006 rad
+and is judged at 1 cm, so the stand-in's reading noise cannot end it short; 0.5-1.0
+measured): the ablation row ``recipes.ANY_POSE_AIM_ROW`` at ``--epochs 600``
+(docs/results/README.md, docs/training.md). Its ten
 arms are simulated in process (``train.transport`` inproc): over ROS the trainer drives one
 arm, so ``--transport ros`` with it needs ``--set train.num_arms=1`` too."""
 
@@ -122,7 +126,7 @@ target"). SAC has no such bound, so ``--preset precise --reward sparse`` with
 ``ddpg.algorithm=sac`` needs ``--set ddpg.clip_target_q=false`` too (the config error says
 so)."""
 
-PRESET_EPOCHS: dict[str, int] = {"precise": 1500, "any-pose": 300}
+PRESET_EPOCHS: dict[str, int] = {"precise": 1500, "any-pose": 600}
 """The run length each non-paper preset was measured at (its ablation row's ``--epochs``)."""
 
 

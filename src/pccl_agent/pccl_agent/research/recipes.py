@@ -18,26 +18,31 @@ _ANY_POSE_IK = ("task.step_scaling=goal_distance", "task.step_gain=1.0",
                 "goals.side_fraction=0.25", "train.num_arms=10", "ddpg.hidden=[256, 256]",
                 "ddpg.batch_size=256", "ddpg.updates_per_epoch=32",
                 "task.ik_step_features=true")
+_ANY_POSE_SPARSE_IK = tuple(item for item in _ANY_POSE_IK if item != "task.dense_shape=log")
 _STANDIN_TRAINING = ("train.arm_mode=dynamic", "train.position_noise_std=0.002",
                      "train.actuation_delay_s=0.05")
 ANY_POSE_ROW = "log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01"
+"""The any-pose recipe's training: its goals (the baselines' and the SB3 peer's) and its
+dense row before the aim (``ANY_POSE_AIM_ROW``)."""
+ANY_POSE_AIM_ROW = ANY_POSE_ROW + "+aim-0.6"
 """The any-pose recipe's dense row: ``train --preset any-pose`` (the default)."""
+_ANY_POSE_SPARSE_ROW = ("sparse-any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1"
+                        "+em-0.01+clip-q")
 RECIPE_ROWS: dict[str, dict[str, str]] = {
     "precise": {"dense": "precise-gain-0.25+log-reward+planar-wrist",
                 "sparse": "sparse-precise-gain-0.25+planar-wrist+clip-q"},
-    "any-pose": {"dense": ANY_POSE_ROW,
-                 "sparse": "sparse-any-pose+arms-10+hidden-256x256+batch-256x32+ik-step"
-                           "+gain-1+em-0.01+clip-q"}}
+    "any-pose": {"dense": ANY_POSE_AIM_ROW, "sparse": _ANY_POSE_SPARSE_ROW + "+aim-0.6"}}
 """Per reward, the ablation row each train preset was chosen from (a test keeps the preset
 and these rows identical); ``experiments --recipe NAME`` runs the paper's grid with them."""
-RECIPE_REVISIONS: dict[str, int] = {"precise": 2, "any-pose": 1}
+RECIPE_REVISIONS: dict[str, int] = {"precise": 2, "any-pose": 2}
 """The revision of each recipe's rows: 1 for the first, raised by one whenever they change
 (``tests/unit/test_report_recipes.py`` pins the rows of each revision). Each revision's grid has
 its own name (``experiments.paper_grid``), so its records never meet another revision's: a
 record is never replaced by a run of the same name, and a changed recipe would otherwise
 leave its grid unable to restore or record. 'precise' revision 1 (grid
 ``paper-precise-1500ep``, kept as recorded) had the sparse row without the bounded TD
-target; revision 2 adds it."""
+target; revision 2 adds it. 'any-pose' revision 2 adds the aim (``task.aim_fraction`` 0.6)
+to revision 1's rows."""
 
 ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "paper": ("dense", "pccl", ()),
@@ -265,9 +270,11 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                           "train.reward_on_true_pose=true",
                           "train.random_start_fraction=0.5")),
     # Its sparse twin (the paper grid's other reward): no log penalty, the bounded TD target.
-    "sparse-any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01+clip-q": (
-        "sparse", "pccl", (*(item for item in _ANY_POSE_IK if item != "task.dense_shape=log"),
-                           "curriculum.em=0.01", "ddpg.clip_target_q=true")),
+    _ANY_POSE_SPARSE_ROW: (
+        "sparse", "pccl", (*_ANY_POSE_SPARSE_IK, "curriculum.em=0.01", "ddpg.clip_target_q=true")),
+    _ANY_POSE_SPARSE_ROW + "+aim-0.6": (
+        "sparse", "pccl", (*_ANY_POSE_SPARSE_IK, "curriculum.em=0.01", "ddpg.clip_target_q=true",
+                           "task.aim_fraction=0.6")),
     "sparse-paper": ("sparse", "pccl", ()),
     "sparse-her": ("sparse", "pccl", ("replay.her_strategy=future",)),
     "sparse-her+eps-tightest": ("sparse", "pccl", ("replay.her_strategy=future",

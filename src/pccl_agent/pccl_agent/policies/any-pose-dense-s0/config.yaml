@@ -1,7 +1,7 @@
 train:
-  epochs: 300
+  epochs: 600
   episodes_per_epoch: 10
-  eval_every: 10
+  eval_every: 20
   eval_goals: 100
   seed: 0
   transport: inproc
@@ -9,7 +9,7 @@ train:
   buffer_size: 5000000
   checkpoint_every: 100
   persist_replay: true
-  run_dir: /tmp/grid-ik/ablations-300ep/log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01-s0
+  run_dir: /tmp/grid-aim/ablations-600ep/log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01+aim-0.6-s0
   arm_timeout_s: 10.0
   curriculum_timeout_s: 10.0
   discovery_timeout_s: 30.0
@@ -18,6 +18,7 @@ train:
   random_start_fraction: 0.0
   position_noise_std: 0.0
   actuation_delay_s: 0.0
+  reward_on_true_pose: false
   lockstep_busy_poll_s: 0.002
   pin_cpus: false
   max_node_restarts: 3
@@ -46,6 +47,7 @@ task:
   jacobian_step_features: false
   jacobian_damping: 0.05
   ik_step_features: true
+  aim_fraction: 0.6
 ddpg:
   gamma: 0.98
   tau: 0.01
@@ -73,7 +75,7 @@ curriculum:
   kind: power
   e0: 0.15
   em: 0.01
-  decay_epochs: 100
+  decay_epochs: 200
   alpha: 0.8
   steps: 5
   adaptive_target: 0.5
