@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from pccl_agent.research.run_stats import _load_run as load_run
-from pccl_agent.research.run_stats import main, run_table
+from pccl_agent.research.run_stats import cell_summary, main, run_table
 
 RECORDS = Path(__file__).resolve().parents[2] / "docs" / "results" / "runs"
 SEED7 = [RECORDS / "paper" / name for name in ("dense-ddpg-s7", "dense-pccl-s7")]
@@ -44,3 +44,21 @@ def test_a_folder_without_a_config_is_a_clear_error(tmp_path: Path,
     with pytest.raises(SystemExit):
         main([str(tmp_path)])
     assert "needs provenance.json" in capsys.readouterr().err
+
+
+def test_a_cell_with_held_out_seeds_reports_each_seed_set_by_seed_order() -> None:
+    """The any-pose row of ablations-300ep: seeds 0-9 tuned it, 10-19 were trained after."""
+    row = "log-reward+any-pose+arms-10+hidden-256x256+batch-256x32+ik-step+gain-1+em-0.01"
+    runs = [load_run(RECORDS / "ablations-300ep" / f"{row}-s{seed}") for seed in range(20)]
+    cell = cell_summary(list(reversed(runs)))
+    assert cell["seeds"] == list(range(20))
+    tuning, held_out = cell["by_seed_set"]["tuning"], cell["by_seed_set"]["held_out"]
+    assert tuning["seeds"] == list(range(10)) and held_out["seeds"] == list(range(10, 20))
+    for which in ("kinematic", "standin"):
+        pooled = cell[f"ladder_{which}"]["0.01"]["mean"]
+        halves = (tuning[f"ladder_{which}"]["0.01"]["mean"]
+                  + held_out[f"ladder_{which}"]["0.01"]["mean"]) / 2
+        assert pooled == pytest.approx(halves)
+    assert tuning["ladder_kinematic"]["0.01"]["mean"] == pytest.approx(0.996)
+    assert held_out["ladder_kinematic"]["0.01"]["mean"] == pytest.approx(0.969)
+    assert "by_seed_set" not in cell_summary(runs[:10])

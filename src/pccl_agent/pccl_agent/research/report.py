@@ -28,6 +28,7 @@ from pccl_agent.research.grids import METHOD_LABEL, grid_recipe, parse_paper_gri
 from pccl_agent.research.recipes import ABLATIONS, RECIPE_ROWS
 from pccl_agent.research.run_records import DEFAULT_RECORDS
 from pccl_agent.research.run_stats import (
+    HELD_OUT_FIRST_SEED,
     LADDER,
     REACH_THRESHOLDS,
     Run,
@@ -354,6 +355,26 @@ def _precision_targets(cells: dict[str, dict], rewards: dict[str, str]) -> list[
     return ["Precision targets (computed from the rows above):", "", *out, ""] if out else []
 
 
+def _seed_set_table(cells: dict[str, dict]) -> list[str]:
+    """Rows trained on held-out seeds too: tuning and held-out figures side by side, both
+    arms ('' when no row has held-out seeds)."""
+    split = {g: c["by_seed_set"] for g, c in cells.items() if "by_seed_set" in c}
+    if not split:
+        return []
+    head = " | ".join(f"{e:g}" for e in LADDER)
+    lines = [f"Tuning seeds (0-{HELD_OUT_FIRST_SEED - 1}) and held-out seeds (from "
+             f"{HELD_OUT_FIRST_SEED}, trained after the row was fixed), success by precision:",
+             "", f"| row | seeds | kinematic {head} | stand-in {head} | wall time |",
+             "|---|---|" + "---|" * (2 * len(LADDER)) + "---|"]
+    for g, sets in split.items():
+        for label, c in (("tuning", sets["tuning"]), ("held-out", sets["held_out"])):
+            rungs = " | ".join(fmt_ms(c[f"ladder_{which}"][f"{e:g}"], 3)
+                               for which in ("kinematic", "standin") for e in LADDER)
+            lines.append(f"| {g} | {label}: {len(c['seeds'])} ({min(c['seeds'])}-"
+                         f"{max(c['seeds'])}) | {rungs} | {fmt_duration(c['wall_s']['mean'])} |")
+    return [*lines, ""]
+
+
 def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
     """An ablation grid's section (one row per changed config, the precision targets) and
     its summary.json entry, rows in the runner's order so tables line up across grids."""
@@ -383,6 +404,7 @@ def _ablation_section(name: str, runs: list[Run]) -> tuple[list[str], dict]:
                      f"{fmt_ms(c['median_pos_err_kinematic'], 3)} | "
                      f"{fmt_duration(c['wall_s']['mean'])} | {c['env_steps']['mean']:,.0f} |")
     lines += ["", prose.paragraph("ablation_load"), ""]
+    lines += _seed_set_table(cells)
     lines += _precision_targets(cells, {g: groups[g][0].reward for g in cells})
     presets = [f"`train --preset {preset}` is the row `{row}` for {reward} reward at "
                f"{preset_epochs(preset)} epochs"

@@ -126,9 +126,30 @@ def run_resumes(run: Run) -> list[dict[str, Any]] | None:
     return None if resumes is None else list(resumes)
 
 
+HELD_OUT_FIRST_SEED = 10
+"""Seeds below it tune recipes; seeds from it on are trained only after a recipe is fixed,
+so their figures are the held-out ones."""
+
+
+def _ladders(done: list[Run]) -> dict[str, Any]:
+    """Success at every rung of the ladder, on both arms, over ``done``."""
+    return {f"ladder_{which}": {f"{eps:g}": mean_std([r.rung(which, eps)["success_rate"]
+                                                      for r in done]) for eps in LADDER}
+            for which in ("kinematic", "standin")}
+
+
+def seed_set_summary(done: list[Run]) -> dict[str, Any]:
+    """The headline figures of some complete runs of one group (tuning or held-out seeds)."""
+    return {"seeds": [r.seed for r in done], **_ladders(done),
+            "wall_s": mean_std([float(r.summary["wall_s"]) for r in done]),
+            "env_steps": mean_std([float(r.summary["env_steps"]) for r in done])}
+
+
 def cell_summary(runs: list[Run]) -> dict[str, Any]:
-    """The summary.json entry of one group (all its complete runs)."""
-    done = [r for r in runs if r.complete]
+    """The summary.json entry of one group (all its complete runs, by seed). A group with
+    both tuning and held-out seeds (``HELD_OUT_FIRST_SEED``) also has each set's figures
+    under ``by_seed_set``."""
+    done = sorted((r for r in runs if r.complete), key=lambda r: r.seed)
     em = done[0].em if done else None
     out: dict[str, Any] = {
         "seeds": [r.seed for r in done],
@@ -158,14 +179,17 @@ def cell_summary(runs: list[Run]) -> dict[str, Any]:
             "seeds": [seed for seed, _ in reached],
             **{key: mean_std([hit[key] for _, hit in reached])
                for key in ("epoch", "env_steps", "wall_s")}}
+    out.update(_ladders(done))
     for which in ("kinematic", "standin"):
-        out[f"ladder_{which}"] = {
-            f"{eps:g}": mean_std([r.rung(which, eps)["success_rate"] for r in done])
-            for eps in LADDER}
         out[f"median_pos_err_{which}"] = mean_std(
             [r.rung(which, r.em)["median_pos_err"] for r in done])
         out[f"median_orient_err_{which}"] = mean_std(
             [r.rung(which, r.em)["median_orient_err"] for r in done])
+    tuning = [r for r in done if r.seed < HELD_OUT_FIRST_SEED]
+    held_out = [r for r in done if r.seed >= HELD_OUT_FIRST_SEED]
+    if tuning and held_out:
+        out["by_seed_set"] = {"tuning": seed_set_summary(tuning),
+                              "held_out": seed_set_summary(held_out)}
     return out
 
 
