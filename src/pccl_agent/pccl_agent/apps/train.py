@@ -1,7 +1,7 @@
 """``train``: PCCL-DDPG on the UR5e reach task, the best recipe measured unless told otherwise.
 
 Without flags it trains ``--preset any-pose``: every tool pose above the table, all six
-joints free, to 1 cm / 0.01 rad in 300 epochs, on ten arms simulated in this process.
+joints free, to 1 cm / 0.01 rad in 600 epochs, on ten arms simulated in this process.
 ``--preset precise`` is the coupled-wrist recipe (2 cm / 0.02 rad in 1500 epochs) and
 ``--preset paper`` the paper's (Table I, 5 cm, 3000 epochs).
 
@@ -92,12 +92,15 @@ def build_parser() -> argparse.ArgumentParser:
                "(resumable; the nodes it started are stopped too).",
     )
     p.add_argument("--preset", choices=sorted(PRESETS), default=DEFAULT_PRESET,
-                   help="starting recipe: precise (default: the ablation table's best for "
-                        "2 cm / 0.02 rad: fine-motion steps near the goal at gain 0.25, "
-                        "scale-free goal-error inputs, the log-distance dense penalty, the "
-                        "planar wrist coupling, for sparse the bounded TD target, e_m 0.02 "
-                        "in 1500 epochs with the paper's decay scaled to them; measured at "
-                        "2 cm 0.99 dense and 0.95 sparse over 10 seeds, see docs/results) or "
+                   help="starting recipe: any-pose (default: the product's task, every "
+                        "tool pose above the table with all six joints free, to 1 cm / "
+                        "0.01 rad in 600 epochs on ten in-process arms, the IK-step input, "
+                        "deployed aiming at 0.6 of the tolerance; see docs/training.md), "
+                        "precise (the coupled-wrist task to 2 cm / 0.02 rad: fine-motion "
+                        "steps near the goal at gain 0.25, scale-free goal-error inputs, the "
+                        "log-distance dense penalty, the planar wrist coupling, for sparse "
+                        "the bounded TD target, e_m 0.02 in 1500 epochs; measured at 2 cm "
+                        "0.99 dense and 0.95 sparse over 10 seeds, see docs/results) or "
                         "paper (the paper's Table I and task, e_m 0.05 in 3000 epochs); "
                         "--print-config shows it all")
     p.add_argument("--config", metavar="FILE.yaml",
@@ -106,12 +109,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--curriculum", choices=(*CURRICULUM_ALIASES, *KINDS),
                    help="pccl = the paper's power decay (default); none = fixed e_m baseline")
     p.add_argument("--e0", type=float, help="start precision (dense 0.15, sparse 0.25)")
-    p.add_argument("--em", type=float, help="final precision e_m (precise 0.02, paper 0.05)")
+    p.add_argument("--em", type=float,
+                   help="final precision e_m (any-pose 0.01, precise 0.02, paper 0.05)")
     p.add_argument("--decay-epochs", type=int, help="epochs to reach e_m, the paper's s "
                                                     "(paper: dense 1000, sparse 2500; "
-                                                    "precise: 500, 1250)")
+                                                    "precise: 500, 1250; any-pose: 200, "
+                                                    "500)")
     p.add_argument("--alpha", type=float, help="power-decay exponent (default 0.8)")
-    p.add_argument("--epochs", type=int, help="training epochs (precise 1500, paper 3000)")
+    p.add_argument("--epochs", type=int,
+                   help="training epochs (any-pose 600, precise 1500, paper 3000)")
     p.add_argument("--seed", type=int, help="master seed (default 0)")
     p.add_argument("--transport", choices=("ros", "inproc"), help="default ros")
     p.add_argument("--arm-mode", choices=("kinematic", "dynamic"), help="default kinematic")
