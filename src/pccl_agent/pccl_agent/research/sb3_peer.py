@@ -9,7 +9,7 @@ steps. The trained policy is then judged exactly as a grid run's final evaluatio
 same evaluation goals and simulator seeds (``dls_baseline.evaluate_on_row_goals``), the
 kinematic arm and the stand-in, the precision ladder.
 
-    python -m pccl_agent.research.sb3_peer --seed 0 --steps 200000 --json OUT.json
+    python -m pccl_agent.research.sb3_peer --seed 0 --steps 230000 --json OUT.json
 
 The env gives SB3 the paper's observation (tool pose and joints, goal) and fixed-scale
 steps: the row's extra inputs (goal error, Jacobian or IK step) and its fine-motion step
@@ -32,8 +32,9 @@ from pccl_agent.research.dls_baseline import evaluate_on_row_goals, row_config
 from pccl_agent.research.recipes import ANY_POSE_ROW
 from pccl_msgs_py.exit_codes import EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, sigterm_as_interrupt
 
-DEFAULT_STEPS = 200_000
-"""Env steps of training: at least what the any-pose recipe's runs use (~185k)."""
+DEFAULT_STEPS = 230_000
+"""Env steps of training: at least what the any-pose recipe's runs use (~220k in 600
+epochs)."""
 DEFAULT_TRAIN_FREQ = 20
 """Env steps per SB3 gradient step (of 256): the any-pose recipe's own ratio (32 updates of
 256 an epoch of ~620 env steps, 9,600 in a run), so both learners get the same updates.
