@@ -1,7 +1,10 @@
 """Benchmark: in-process step rate of the simulated UR5e, as the trainer pays it.
 
-Four variants, each in kinematic and dynamic mode: ``InProcessArm.step`` (simulator plus
-Pinocchio FK of tool0, i.e. the trainer's in-process transport) and bare ``UR5eSim.step``.
+Two variants in each of kinematic and dynamic mode: ``InProcessArm.step`` (simulator plus
+Pinocchio FK of tool0, i.e. the trainer's in-process transport) and bare ``UR5eSim.step``;
+a third in dynamic mode, ``DynamicArms.step`` of ten arms (one MuJoCo model, one
+``mujoco.rollout`` call per settle check for every arm still moving: what the trainer's
+ten dynamic arms pay), counted in arm-steps.
 Actions are uniform in [-1, 1] * pi/6 (drawn up front), with a reset every 100 steps (resets
 are timed too: the trainer pays them). Variants run in interleaved rounds so a noisy
 neighbour hits all alike; the table reports the median round. Dynamic mode also reports
@@ -30,12 +33,15 @@ import mujoco
 import numpy as np
 
 from pccl_msgs_py.contract import MAX_STEP_RAD
+from pccl_sim_bridge.dynamic_arms import DynamicArms
 from pccl_sim_bridge.inproc_arm import InProcessArm
 from pccl_sim_bridge.simulator import SimConfig, UR5eSim
 
 EPISODE_STEPS = 100
 ARM = "InProcessArm.step (sim + FK)"
 BARE = "UR5eSim.step (bare)"
+BATCH = "DynamicArms.step (10 arms, bare)"
+BATCH_ARMS = 10
 GOALS = {"kinematic": 10_000.0, "dynamic": 1_000.0}
 
 
@@ -89,6 +95,30 @@ def make_runner(kind: str, mode: str, actions: np.ndarray
     return run, sim
 
 
+def make_batch_runner(actions: np.ndarray) -> Callable[[int], Stats]:
+    """n arm-steps of ten dynamic arms in lockstep, every arm on its own action stream (the
+    same actions as the one-arm variants, dealt out in turn), all reset every EPISODE_STEPS."""
+    arms = DynamicArms(SimConfig(mode="dynamic"), BATCH_ARMS)
+    every = np.arange(BATCH_ARMS)
+    position = {"i": 0}
+
+    def run(n: int) -> Stats:
+        stats = Stats(steps=n // BATCH_ARMS * BATCH_ARMS)
+        substeps = arms.substeps_run
+        i = position["i"]
+        for _ in range(n // BATCH_ARMS):
+            if i % EPISODE_STEPS == 0:
+                arms.reset(every)
+            rows = (i * BATCH_ARMS + every) % len(actions)
+            arms.step(every, actions[rows])
+            i += 1
+        position["i"] = i
+        stats.substeps = arms.substeps_run - substeps
+        return stats
+
+    return run
+
+
 def physics_us_per_substep(sim: UR5eSim, n: int = 20_000) -> float:
     """Wall time of one bare mj_step substep (in chunks, as the simulator calls it)."""
     model, data = sim.model, mujoco.MjData(sim.model)
@@ -115,10 +145,11 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     actions = rng.uniform(-1.0, 1.0, (10_000, 6)) * MAX_STEP_RAD
     kinds = (ARM, BARE)
-    runners: dict[tuple[str, str], tuple[Callable[[int], Stats], UR5eSim]] = {}
+    runners: dict[tuple[str, str], tuple[Callable[[int], Stats], UR5eSim | None]] = {}
     for mode in ("kinematic", "dynamic"):
         for kind in kinds:
             runners[(mode, kind)] = make_runner(kind, mode, actions)
+    runners[("dynamic", BATCH)] = (make_batch_runner(actions), None)
     per_round = {"kinematic": max(1, args.kinematic_steps // args.rounds),
                  "dynamic": max(1, args.dynamic_steps // args.rounds)}
 
@@ -151,13 +182,14 @@ def main() -> None:
         verdict = "met" if med >= GOALS[mode] else "MISSED"
         print(f"| {mode} | {kind} | {med:,.0f} | {max(vals):,.0f} | {1e6 / med:.1f} | "
               f">= {GOALS[mode]:,.0f}: {verdict} |")
-    print("\n| dynamic mode | InProcessArm | UR5eSim |")
-    print("|---|---:|---:|")
-    dyn = [totals[("dynamic", k)] for k in kinds]
-    dyn_rates = [statistics.median(rates[("dynamic", k)]) for k in kinds]
+    print("\n| dynamic mode | InProcessArm | UR5eSim | DynamicArms (10) |")
+    print("|---|---:|---:|---:|")
+    dyn = [totals[("dynamic", k)] for k in (*kinds, BATCH)]
+    dyn_rates = [statistics.median(rates[("dynamic", k)]) for k in (*kinds, BATCH)]
     print("| mean simulated s per step | " + " | ".join(
-        f"{t.sim_time / t.steps:.4f}" for t in dyn) + " |")
-    print("| settled fraction | " + " | ".join(f"{t.settled / t.steps:.4f}" for t in dyn) + " |")
+        f"{t.sim_time / t.steps:.4f}" for t in dyn[:2]) + " | |")
+    print("| settled fraction | " + " | ".join(
+        f"{t.settled / t.steps:.4f}" for t in dyn[:2]) + " | |")
     print("| mean physics substeps per step | " + " | ".join(
         f"{t.substeps / t.steps:.1f}" for t in dyn) + " |")
     print("| physics share of wall time (substeps x bare mj_step) | " + " | ".join(

@@ -109,6 +109,7 @@ MUJOCO_FREE_MODULES = (
 
 SIMULATOR_MODULES = (
     "pccl_sim_bridge.simulator",
+    "pccl_sim_bridge.dynamic_arms",
     "pccl_sim_bridge.inproc_arm",
     "pccl_sim_bridge.render",
     "pccl_agent.envs.gym_env",

@@ -2,14 +2,14 @@
 
 One call steps every arm named by ``indices``: the kinematic mode clamps and applies all
 increments as (k, 6) numpy arrays (no MuJoCo at all: ideal tracking is arithmetic), the
-dynamic mode steps one MuJoCo ``UR5eSim`` per arm. FK is Pinocchio's, per arm, as everywhere
-else. Each arm has its own sensor-noise stream, so a seeded batch is deterministic for a
-given N.
+dynamic mode steps all of them through one MuJoCo model with ``DynamicArms`` (one
+``mujoco.rollout`` call per settle check, the same physics as ``UR5eSim`` bit for bit). FK
+is Pinocchio's, batched, as everywhere else. Each arm has its own sensor-noise stream, so a
+seeded batch is deterministic for a given N.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,11 +43,11 @@ class InProcessArmBatch:
                  for s in np.random.SeedSequence(config.seed).spawn(self.n)]
         self._initial = np.asarray(config.initial_pose, dtype=np.float64)
         self._limits = np.asarray(config.limits, dtype=np.float64)
-        self._sims = None
+        self._dynamic = None
         if config.mode == "dynamic":
-            from pccl_sim_bridge.simulator import UR5eSim  # MuJoCo only for dynamics
+            from pccl_sim_bridge.dynamic_arms import DynamicArms  # MuJoCo only for dynamics
 
-            self._sims = [UR5eSim(dataclasses.replace(config, seed=s)) for s in seeds]
+            self._dynamic = DynamicArms(config, self.n)
         self._rngs = [np.random.default_rng(s) for s in seeds]
         self._joints = np.tile(self._initial, (self.n, 1))  # true joint angles (n, 6)
         self._setpoints = self._joints.copy()  # kinematic mode: where each arm was sent
@@ -55,6 +55,8 @@ class InProcessArmBatch:
     def _check(self, indices: np.ndarray, increments: np.ndarray | None = None) -> None:
         if indices.ndim != 1 or (indices.size and (indices.min() < 0 or indices.max() >= self.n)):
             raise ValueError(f"arm indices must lie in [0, {self.n}), got {indices.tolist()}")
+        if np.unique(indices).size != indices.size:
+            raise ValueError(f"arm indices must be distinct, got {indices.tolist()}")
         if increments is not None:
             if increments.shape != (len(indices), NUM_JOINTS):
                 raise ContractError(f"joint increments must be ({len(indices)}, {NUM_JOINTS}),"
@@ -74,9 +76,8 @@ class InProcessArmBatch:
         """Put the arms ``indices`` at rest at the initial pose."""
         indices = np.asarray(indices, dtype=np.int64)
         self._check(indices)
-        if self._sims is not None:
-            for i in indices:
-                self._sims[i].reset()
+        if self._dynamic is not None:
+            self._dynamic.reset(indices)
         self._joints[indices] = self._initial
         self._setpoints[indices] = self._initial
         return self._report(indices)
@@ -86,15 +87,14 @@ class InProcessArmBatch:
         indices = np.asarray(indices, dtype=np.int64)
         increments = np.asarray(increments, dtype=np.float64)
         self._check(indices, increments)
-        if self._sims is None:
+        if self._dynamic is None:
             new, _, _ = clamp_setpoint(self._setpoints[indices], increments,
                                        self.config.max_step, self._limits)
             self._setpoints[indices] = new
             self._joints[indices] = new
         else:
-            for i, increment in zip(indices, increments, strict=True):
-                self._sims[i].step(increment)
-                self._joints[i] = self._sims[i].joint_positions
+            self._dynamic.step(indices, increments)
+            self._joints[indices] = self._dynamic.joint_positions[indices]
         return self._report(indices)
 
     def true_tool_pose7(self, indices: np.ndarray) -> np.ndarray:
@@ -103,4 +103,6 @@ class InProcessArmBatch:
         return np.concatenate([positions, quats], axis=1)
 
     def close(self) -> None:
-        """Nothing to release in process."""
+        """Release the dynamic arms' rollout object (idempotent)."""
+        if self._dynamic is not None:
+            self._dynamic.close()

@@ -24,7 +24,7 @@ from pccl_msgs_py.contract import (
 )
 from pccl_sim_bridge.clamping import clamp_setpoint
 from pccl_sim_bridge.description import ur5e_urdf_path
-from pccl_sim_bridge.sim_config import SimConfig, move_duration
+from pccl_sim_bridge.sim_config import SimConfig, cubic_servo_command, move_duration
 
 
 @dataclass
@@ -112,12 +112,8 @@ class UR5eSim:
             if t <= 0:
                 pass  # dead time: the servos still hold the previous command
             elif t < duration:
-                s = t / duration
-                position = start + delta * (3.0 * s**2 - 2.0 * s**3)
-                velocity = delta * (6.0 * s - 6.0 * s**2) / duration
-                # Velocity feed-forward folded into the position setpoint:
-                # kp (q_ref + kv/kp v_ref - q) - kv qd == kp (q_ref - q) + kv (v_ref - qd).
-                d.ctrl[:] = position + self._velocity_gain * velocity
+                d.ctrl[:] = cubic_servo_command(start[None], delta[None], [duration], t,
+                                                self._velocity_gain)[0]
             else:
                 d.ctrl[:] = goal
             mujoco.mj_step(m, d, nstep=chunk)
