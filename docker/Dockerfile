@@ -27,7 +27,7 @@ RUN if [ -n "$TORCH_INDEX_URL" ]; then \
         pip3 install torch==2.13.0; \
     fi \
     && pip3 install "mujoco==4.0.1" "gymnasium>=1.0" "tensorboard>=2.16" "viser==1.1.1" \
-        "rosbags==0.11.9"
+        "rosbags==0.11.9" "threadpoolctl>=3.5"
 
 WORKDIR /ws
 COPY src/ /ws/src/

@@ -467,3 +467,29 @@ def test_cores_import_without_ros_or_mujoco() -> None:
         "pccl_agent.algos.normalizer\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+
+
+def test_torch_threads_caps_numpy_blas_too() -> None:
+    """``act`` is numpy matmuls: its BLAS pool is capped with torch's threads, since a BLAS
+    worker waiting for a busy core made a forward pass 10-100x slower (benchmarks.md). In a
+    fresh interpreter with no thread variables set, so that BLAS starts at its default."""
+    import json
+    import os
+
+    code = ("import json, threadpoolctl, torch\n"
+            "from pccl_agent.algos.ddpg import DDPG, DDPGConfig\n"
+            "def blas(): return [p['num_threads'] for p in threadpoolctl.threadpool_info()"
+            " if p['user_api'] == 'blas']\n"
+            "before = blas()\n"
+            "DDPG(8, 6, DDPGConfig(torch_threads=1), seed=0)\n"
+            "print(json.dumps([before, blas(), torch.get_num_threads()]))\n")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, timeout=120, check=True).stdout
+    before, after, torch_threads = json.loads(out.strip().splitlines()[-1])
+    assert before and len(after) == len(before)  # numpy's OpenBLAS is seen at all
+    assert after == [1] * len(before), (before, after)
+    assert torch_threads == 1

@@ -15,7 +15,9 @@ losses kept as tensors until the end of ``train()``; ~0.8x the time of the naive
 A test checks the parameters against a plain reference implementation. ``torch.compile`` of
 the two loss functions works offline here (~30 s first compile, ~3 s from the cache) but
 gained ~1%, so it is left out. ``torch_threads`` defaults to 1: with two threads on two
-busy cores an update took 20x longer.
+busy cores an update took 20x longer. It caps numpy's BLAS pool too (``act`` is numpy
+matmuls): OpenBLAS's default of one thread per core made a ten-row forward pass take 0.3-5
+ms instead of ~60 us whenever another process kept a core busy.
 
 Acting never touches torch: ``act`` runs a float32 numpy copy of the actor (refreshed by
 ``sync_policy()``, automatically before the first ``act`` after any update), ~4x faster
@@ -33,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import threadpoolctl
 import torch
 from torch import nn
 
@@ -46,6 +49,16 @@ STAT_KEYS = ("critic_loss", "actor_loss", "q_mean")
 ALGORITHMS = ("ddpg", "td3", "sac")
 POLICY_STATE_KEYS = ("obs_dim", "act_dim", "seed", "config", "actor", "normalizer")
 """What a policy-only state (``DDPG.policy_state_dict``) keeps of the agent's state."""
+
+
+def limit_threads(threads: int) -> None:
+    """Cap torch's intra-op threads and numpy's BLAS pool (both process-wide) at ``threads``.
+
+    Both matter beside other work: a BLAS or torch worker spinning for a core that another
+    process holds turns microsecond calls into milliseconds (benchmarks.md, DDPG update and
+    training end to end)."""
+    torch.set_num_threads(threads)
+    threadpoolctl.threadpool_limits(limits=threads, user_api="blas")
 
 
 @dataclass
@@ -78,8 +91,8 @@ class DDPGConfig:
     norm_eps: float = 1e-2
     """Floor on the normalizer's std (only with normalize_inputs)."""
     torch_threads: int = 1
-    """torch.set_num_threads at construction (0: leave torch's setting alone). Use 1 when
-    several runs share the cores."""
+    """Threads of torch (the updates) and of numpy's BLAS (``act``), set at construction
+    for the whole process (0: leave both alone). Use 1 when several runs share the cores."""
     algorithm: str = "ddpg"
     """'ddpg' (the paper), 'td3' (Fujimoto et al. 2018: DDPG plus clipped double Q, target
     policy smoothing and delayed actor updates; ``pccl_agent.algos.td3``) or 'sac' (soft
@@ -176,7 +189,7 @@ class DDPG:
         self.act_dim = int(act_dim)
         self.seed = int(seed)
         if config.torch_threads > 0:
-            torch.set_num_threads(config.torch_threads)
+            limit_threads(config.torch_threads)
 
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(self.seed)
