@@ -3,7 +3,7 @@
 Two variants in each of kinematic and dynamic mode: ``InProcessArm.step`` (simulator plus
 Pinocchio FK of tool0, i.e. the trainer's in-process transport) and bare ``UR5eSim.step``;
 a third in dynamic mode, ``DynamicArms.step`` of ten arms (one MuJoCo model, one
-``mujoco.rollout`` call per settle check for every arm still moving: what the trainer's
+``mujoco.batch`` step per settle check for every arm still moving: what the trainer's
 ten dynamic arms pay), counted in arm-steps.
 Actions are uniform in [-1, 1] * pi/6 (drawn up front), with a reset every 100 steps (resets
 are timed too: the trainer pays them). Variants run in interleaved rounds so a noisy

@@ -3,7 +3,7 @@
 One call steps every arm named by ``indices``: the kinematic mode clamps and applies all
 increments as (k, 6) numpy arrays (no MuJoCo at all: ideal tracking is arithmetic), the
 dynamic mode steps all of them through one MuJoCo model with ``DynamicArms`` (one
-``mujoco.rollout`` call per settle check, the same physics as ``UR5eSim`` bit for bit). FK
+``mujoco.batch`` step per settle check, the same physics as ``UR5eSim`` bit for bit). FK
 is Pinocchio's, batched, as everywhere else. Each arm has its own sensor-noise stream, so a
 seeded batch is deterministic for a given N.
 """
