@@ -77,3 +77,19 @@ def test_the_ik_controller_reaches_every_goal_on_the_kinematic_arm() -> None:
 def test_an_unknown_controller_is_refused() -> None:
     with pytest.raises(ValueError, match="controller must be one of"):
         ModelPolicy(row_config(ANY_POSE_ROW, seed=0), damping=0.05, controller="rrt")
+
+
+def test_an_aim_below_one_stops_later_and_is_judged_at_epsilon() -> None:
+    """At aim 0.5 a reach for 10 cm stops only on a reading within 5 cm and is still judged
+    at 10 cm: a smaller median error, more steps."""
+    full = evaluate_seed(ANY_POSE_ROW, 0, episodes=4, damping=0.05, ladder=[0.1],
+                         controller="ik")["kinematic"][0]
+    half = evaluate_seed(ANY_POSE_ROW, 0, episodes=4, damping=0.05, ladder=[0.1],
+                         controller="ik", aim_fraction=0.5)["kinematic"][0]
+    assert half["epsilon"] == full["epsilon"] == 0.1
+    assert half["median_pos_err"] < full["median_pos_err"]
+    assert half["mean_steps_to_success"] > full["mean_steps_to_success"]
+    with pytest.raises(ValueError, match="aim_fraction"):
+        evaluate_seed(ANY_POSE_ROW, 0, episodes=1, damping=0.05, ladder=[0.1],
+                      aim_fraction=1.5)
+    assert dls_baseline.main(["--aim-fraction", "0"]) == 2

@@ -20,7 +20,9 @@ on the same evaluation goals and simulator seeds as a grid run's final evaluatio
 are used; the default is the any-pose recipe's (all six joints free, a quarter top-down
 and a quarter side grasps); ``UNIFORM_ANY_POSE_ROW`` has goals uniform in joint space.
 Each seed is evaluated on the kinematic arm and on the dynamic stand-in
-(``grids.REAL_ROBOT_STANDIN``) at the ladder.
+(``grids.REAL_ROBOT_STANDIN``) at the ladder. ``--aim-fraction F`` makes a reach for
+epsilon stop on a reading within F x epsilon and still be judged at epsilon, as the
+shipped policies do (``task.aim_fraction``; default: the row's).
 """
 
 from __future__ import annotations
@@ -91,10 +93,14 @@ def row_config(row: str, seed: int) -> Any:
 
 
 def evaluate_seed(row: str, seed: int, episodes: int, damping: float,
-                  ladder: list[float], controller: str = "dls"
-                  ) -> dict[str, list[dict[str, Any]]]:
-    """Both arms' ladder for the goals that ``evaluate --seed SEED`` gives a run of ``row``."""
+                  ladder: list[float], controller: str = "dls",
+                  aim_fraction: float | None = None) -> dict[str, list[dict[str, Any]]]:
+    """Both arms' ladder for the goals that ``evaluate --seed SEED`` gives a run of ``row``,
+    aiming at ``aim_fraction`` x epsilon (default: the row's ``task.aim_fraction``)."""
     config = row_config(row, seed)
+    if aim_fraction is not None:
+        config.task.aim_fraction = aim_fraction
+        config.task.validate()
     return evaluate_on_row_goals(ModelPolicy(config, damping, controller), config, seed,
                                  episodes, ladder)
 
@@ -151,6 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "route (default dls)")
     p.add_argument("--damping", type=float, default=DEFAULT_DAMPING,
                    help=f"least-squares damping (default {DEFAULT_DAMPING}; dls only)")
+    p.add_argument("--aim-fraction", type=float, default=None, metavar="F",
+                   help="stop a reach on a reading within F x epsilon, judged at epsilon "
+                        "(0 < F <= 1; default: the row's task.aim_fraction)")
     p.add_argument("--json", metavar="OUT.json", help="also write the per-seed results")
     return p
 
@@ -163,7 +172,10 @@ def main(argv: list[str] | None = None) -> int:
         seeds = parse_seeds(args.seeds)
         if args.episodes < 1 or not args.damping > 0:
             raise ValueError("--episodes must be >= 1 and --damping > 0")
-        row_config(args.row, seeds[0])
+        if args.aim_fraction is not None and not 0 < args.aim_fraction <= 1:  # refuses NaN
+            raise ValueError(f"--aim-fraction must be in (0, 1], got {args.aim_fraction}")
+        aim = row_config(args.row, seeds[0]).task.aim_fraction
+        aim = aim if args.aim_fraction is None else args.aim_fraction
     except ValueError as exc:
         print(f"dls_baseline: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -173,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         with sigterm_as_interrupt():
             for seed in seeds:
                 results[seed] = evaluate_seed(args.row, seed, args.episodes, args.damping,
-                                              ladder, args.controller)
+                                              ladder, args.controller, aim)
                 rates = {arm: " ".join(f"{r['success_rate']:.2f}" for r in rungs)
                          for arm, rungs in results[seed].items()}
                 print(f"seed {seed}: kinematic {rates['kinematic']} | stand-in "
@@ -189,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps({"row": args.row, "controller": args.controller,
                                                "damping": args.damping,
+                                               "aim_fraction": aim,
                                                "episodes": args.episodes, "ladder": ladder,
                                                "seeds": results}, indent=2))
     return EXIT_OK
