@@ -18,7 +18,6 @@ from __future__ import annotations
 import csv
 import math
 import os
-import platform
 import re
 import subprocess
 import sys
@@ -36,23 +35,14 @@ EXACT = ("epoch", "epsilon", "env_steps", "episodes")
 
 
 def cpu_key() -> str:
-    """This machine's CPU model, family and the ISA torch dispatches to, as a file-name slug.
+    """This machine's CPU model, family and the ISA torch dispatches to, as a file-name slug
+    (``training.machine``: the family because a VM's model name can be just "AMD EPYC", and
+    an AVX-512 EPYC of family 25 and one of family 26 round this run differently from
+    epoch 0 on)."""
+    from pccl_agent.training.machine import cpu_family, cpu_model, vector_isa
 
-    The family is there because a VM's model name can be just "AMD EPYC": an AVX-512 EPYC
-    of family 25 (Zen 4) and one of family 26 (Zen 5) round the same run differently from
-    epoch 0 on."""
-    import torch
-
-    model = platform.processor() or platform.machine()
-    cpuinfo = Path("/proc/cpuinfo")
-    if cpuinfo.exists():
-        text = cpuinfo.read_text()
-        match = re.search(r"^model name\s*:\s*(.+)$", text, re.MULTILINE)
-        model = match.group(1) if match else model
-        family = re.search(r"^cpu family\s*:\s*(\d+)$", text, re.MULTILINE)
-        model = f"{model} family {family.group(1)}" if family else model
-    slug = re.sub(r"[^a-z0-9]+", "-", f"{model} {torch.backends.cpu.get_cpu_capability()}"
-                  .lower())
+    slug = re.sub(r"[^a-z0-9]+", "-",
+                  f"{cpu_model()} family {cpu_family()} {vector_isa()}".lower())
     return slug.strip("-")
 
 

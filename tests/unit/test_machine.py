@@ -7,7 +7,8 @@ from pccl_agent.training.machine import machine_facts, rounds_like_this_machine,
 
 def test_facts_name_the_cpu_its_isa_and_the_numeric_libraries() -> None:
     facts = machine_facts()
-    for key in ("cpu", "isa", "cores", "python", "numpy", "torch", "mujoco", "pinocchio"):
+    for key in ("cpu", "cpu_family", "isa", "cores", "python", "numpy", "torch", "mujoco",
+                "pinocchio"):
         assert facts.get(key), key
 
 
@@ -23,4 +24,6 @@ def test_only_a_machine_with_every_rounding_fact_equal_counts_as_this_one() -> N
     assert rounds_like_this_machine({**here, "cores": "64"})  # cores do not round
     assert not rounds_like_this_machine({**here, "isa": "SOMETHING_ELSE"})
     assert not rounds_like_this_machine({k: v for k, v in here.items() if k != "isa"})
+    # a record made before the family was recorded could be another generation of the CPU
+    assert not rounds_like_this_machine({k: v for k, v in here.items() if k != "cpu_family"})
     assert not rounds_like_this_machine(None)

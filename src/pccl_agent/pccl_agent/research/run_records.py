@@ -31,7 +31,7 @@ first to re-record.
 runs both final evaluations of each record again on its committed policy, with the settings
 its evaluation files name, and says whether they come out the same. On a machine that
 rounds like the one that made the record (``machine.rounds_like_this_machine``: the same
-CPU model, vector ISA and library versions, all recorded) that means the same epoch, the
+CPU model, family and vector ISA and library versions, all recorded) that means the same epoch, the
 same success count at every precision and final errors within 0.1 mm / 0.1 mrad
 (``ERROR_TOLERANCE``). Elsewhere float32 rounding differs, and a closed loop amplifies it:
 an episode near the success boundary, and any episode on the noisy stand-in arm, can take

@@ -13,15 +13,28 @@ import subprocess
 from pathlib import Path
 
 
-def cpu_model() -> str:
-    """The first ``model name`` of /proc/cpuinfo, or "unknown" where there is none."""
+def _cpuinfo_field(name: str) -> str:
+    """The first ``name`` field of /proc/cpuinfo, or "unknown" where there is none."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+            key, _, value = line.partition(":")
+            if key.strip() == name:
+                return value.strip()
     except OSError:
         pass
     return "unknown"
+
+
+def cpu_model() -> str:
+    """The CPU's ``model name`` (/proc/cpuinfo), or "unknown"."""
+    return _cpuinfo_field("model name")
+
+
+def cpu_family() -> str:
+    """The CPU's ``cpu family`` number (/proc/cpuinfo), or "unknown": a VM's model name can
+    be just "AMD EPYC" for two generations (families 25 and 26) that round float32 kernels
+    differently."""
+    return _cpuinfo_field("cpu family")
 
 
 def vector_isa() -> str:
@@ -36,18 +49,19 @@ def vector_isa() -> str:
 
 
 def machine_facts() -> dict[str, str]:
-    """CPU model and vector ISA, core count, Python and the numeric libraries' versions."""
+    """CPU model, family and vector ISA, core count, Python and the numeric libraries'
+    versions."""
     versions = {}
     for module in ("numpy", "torch", "mujoco", "pinocchio"):
         try:
             versions[module] = __import__(module).__version__
         except Exception:  # a missing or broken library is a fact too: left out
             continue
-    return {"cpu": cpu_model(), "isa": vector_isa(), "cores": str(os.cpu_count()),
-            "python": platform.python_version(), **versions}
+    return {"cpu": cpu_model(), "cpu_family": cpu_family(), "isa": vector_isa(),
+            "cores": str(os.cpu_count()), "python": platform.python_version(), **versions}
 
 
-ROUNDING_FACTS = ("cpu", "isa", "numpy", "torch", "mujoco", "pinocchio")
+ROUNDING_FACTS = ("cpu", "cpu_family", "isa", "numpy", "torch", "mujoco", "pinocchio")
 """The machine facts that decide how a float computation rounds (not the core count)."""
 
 
