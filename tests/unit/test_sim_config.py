@@ -48,3 +48,26 @@ def test_importing_it_loads_no_mujoco() -> None:
     code = ("import sys, pccl_sim_bridge.sim_config as m; m.SimConfig().validate(); "
             "sys.exit(1 if 'mujoco' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
+
+
+def test_the_batched_move_timing_and_schedule_are_the_one_arm_figures_bit_for_bit() -> None:
+    """DynamicArms times and ramps k arms at once; UR5eSim one: the same bits per arm."""
+    import numpy as np
+
+    from pccl_sim_bridge.sim_config import (
+        cubic_servo_command,
+        move_duration,
+        move_durations,
+    )
+
+    rng = np.random.default_rng(0)
+    start, delta = rng.uniform(-3, 3, (50, 6)), rng.uniform(-0.6, 0.6, (50, 6))
+    gain = rng.uniform(0.01, 0.1, 6)
+    durations = move_durations(delta, 25.0)
+    one_by_one = [move_duration(row, 25.0) for row in delta]
+    assert durations.tolist() == one_by_one
+    t = 0.6 * min(one_by_one)
+    batch = cubic_servo_command(start, delta, one_by_one, t, gain)
+    for i, duration in enumerate(one_by_one):
+        np.testing.assert_array_equal(
+            batch[i], cubic_servo_command(start[i], delta[i], duration, t, gain))

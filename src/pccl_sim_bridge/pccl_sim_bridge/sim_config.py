@@ -110,34 +110,43 @@ def move_duration(delta: np.ndarray, max_acceleration: float) -> float:
     """Shortest time (s) for a cubic move of ``delta`` (6,) rad within the velocity and
     acceleration limits: a cubic peaks at 1.5 delta / T in velocity and 6 delta / T^2 in
     acceleration."""
-    return float(move_durations(np.asarray(delta)[None], max_acceleration)[0])
+    span = np.abs(delta)
+    by_velocity = float(np.max(1.5 * span / MAX_JOINT_VELOCITY))
+    by_acceleration = float(np.sqrt(np.max(6.0 * span / max_acceleration)))
+    return max(by_velocity, by_acceleration)
 
 
 def move_durations(deltas: np.ndarray, max_acceleration: float) -> np.ndarray:
     """``move_duration`` of each row of ``deltas`` (k, 6): (k,) s, the same figures bit for
-    bit (elementwise arithmetic and exact maxima), for arms stepped together."""
+    bit (the same elementwise arithmetic, exact maxima), for arms stepped together."""
     span = np.abs(deltas)
     by_velocity = np.max(1.5 * span / MAX_JOINT_VELOCITY, axis=-1)
     by_acceleration = np.sqrt(np.max(6.0 * span / max_acceleration, axis=-1))
     return np.maximum(by_velocity, by_acceleration)
 
 
-def cubic_servo_command(start: np.ndarray, delta: np.ndarray, durations: list[float],
+def cubic_servo_command(start: np.ndarray, delta: np.ndarray, duration: float | list[float],
                         t: float, velocity_gain: np.ndarray) -> np.ndarray:
-    """Servo setpoints (k, 6) at ``t`` s into cubic moves (zero velocity at both ends) from
-    ``start`` by ``delta`` (k, 6) taking ``durations`` (k Python floats, each > t).
+    """Servo setpoints at ``t`` s into cubic moves (zero velocity at both ends) from
+    ``start`` by ``delta`` taking ``duration`` (> t): one move, (6,) arrays and a float, or
+    k moves, (k, 6) arrays and a list of k floats.
 
     The velocity feed-forward is folded into the position setpoint, as
     kp (q_ref + kv/kp v_ref - q) - kv qd == kp (q_ref - q) + kv (v_ref - qd); ``velocity_gain``
-    is kv / kp per joint. The cubic's coefficients are Python floats per arm so that one arm
-    and a batch of arms compute the same bits.
+    is kv / kp per joint. The cubic's coefficients are Python floats per move, so one arm
+    (``UR5eSim``, on its hot path) and a batch of arms compute the same bits.
     """
-    position_coef = np.empty((len(durations), 1))
-    velocity_coef = np.empty((len(durations), 1))
-    for row, duration in enumerate(durations):
-        s = t / duration
-        position_coef[row, 0] = 3.0 * s**2 - 2.0 * s**3
-        velocity_coef[row, 0] = (6.0 * s - 6.0 * s**2)
-    position = start + delta * position_coef
-    velocity = delta * velocity_coef / np.asarray(durations)[:, None]
+    if isinstance(duration, float):
+        position_coef, velocity_coef = _cubic_coefficients(t / duration)
+        position = start + delta * position_coef
+        velocity = delta * velocity_coef / duration
+        return position + velocity_gain * velocity
+    coefs = np.array([_cubic_coefficients(t / d) for d in duration])  # (k, 2)
+    position = start + delta * coefs[:, :1]
+    velocity = delta * coefs[:, 1:] / np.asarray(duration)[:, None]
     return position + velocity_gain * velocity
+
+
+def _cubic_coefficients(s: float) -> tuple[float, float]:
+    """The cubic's position and (times its duration) velocity at phase s in [0, 1]."""
+    return 3.0 * s**2 - 2.0 * s**3, 6.0 * s - 6.0 * s**2

@@ -112,8 +112,8 @@ class UR5eSim:
             if t <= 0:
                 pass  # dead time: the servos still hold the previous command
             elif t < duration:
-                d.ctrl[:] = cubic_servo_command(start[None], delta[None], [duration], t,
-                                                self._velocity_gain)[0]
+                d.ctrl[:] = cubic_servo_command(start, delta, duration, t,
+                                                self._velocity_gain)
             else:
                 d.ctrl[:] = goal
             mujoco.mj_step(m, d, nstep=chunk)
