@@ -140,10 +140,15 @@ def main() -> None:
                     help="steps per dynamic variant, split over the rounds")
     ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds")
     ap.add_argument("--seed", type=int, default=0, help="seed of the random actions")
+    ap.add_argument("--action-scale", type=float, default=1.0,
+                    help="actions uniform in [-1, 1] * pi/6 * this (default 1; e.g. 0.05 "
+                         "for the small steps a policy takes near its goals)")
     args = ap.parse_args()
 
     rng = np.random.default_rng(args.seed)
-    actions = rng.uniform(-1.0, 1.0, (10_000, 6)) * MAX_STEP_RAD
+    if not 0 < args.action_scale <= 1:
+        ap.error(f"--action-scale must be in (0, 1], got {args.action_scale}")
+    actions = rng.uniform(-1.0, 1.0, (10_000, 6)) * MAX_STEP_RAD * args.action_scale
     kinds = (ARM, BARE)
     runners: dict[tuple[str, str], tuple[Callable[[int], Stats], UR5eSim | None]] = {}
     for mode in ("kinematic", "dynamic"):
@@ -173,7 +178,8 @@ def main() -> None:
     load = os.getloadavg()
     print(f"machine: {machine_line()}; load avg {load[0]:.2f} (at end); "
           f"{datetime.date.today().isoformat()}")
-    print(f"{args.rounds} interleaved rounds; actions uniform in [-1, 1] * pi/6, seed "
+    print(f"{args.rounds} interleaved rounds; actions uniform in [-1, 1] * pi/6 * "
+          f"{args.action_scale:g}, seed "
           f"{args.seed}; reset every {EPISODE_STEPS} steps (timed)\n")
     print("| mode | variant | steps/s (median round) | best round | us/step | goal |")
     print("|---|---|---:|---:|---:|---|")
