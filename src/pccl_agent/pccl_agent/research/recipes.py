@@ -252,6 +252,11 @@ ABLATIONS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     # stand-in's reading noise (~0.005 rad at the tool) cannot end it short of the tolerance.
     ANY_POSE_ROW + "+aim-0.6": (
         "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", "task.aim_fraction=0.6")),
+    # ... learned by TD3 instead of DDPG (clipped double Q, target smoothing, delayed actor
+    # updates): does it avoid the mid-run collapse one seed in twenty shows?
+    ANY_POSE_ROW + "+aim-0.6+td3": (
+        "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", "task.aim_fraction=0.6",
+                          "ddpg.algorithm=td3")),
     # ... trained on the arm it is judged on (research.grids.REAL_ROBOT_STANDIN).
     ANY_POSE_ROW + "+standin-training": (
         "dense", "pccl", (*_ANY_POSE_IK, "curriculum.em=0.01", *_STANDIN_TRAINING)),
