@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -80,20 +78,3 @@ def test_noise_is_per_arm_and_seeded() -> None:
     np.testing.assert_array_equal(ra.joint_positions, rb.joint_positions)
     assert not np.allclose(ra.joint_positions[0], ra.joint_positions[1])  # own streams
 
-
-def test_dynamic_batch_equals_one_simulator_per_arm() -> None:
-    config = SimConfig(mode="dynamic")
-    batch = InProcessArmBatch(config, 2)
-    seeds = [int(s.generate_state(1)[0])
-             for s in np.random.SeedSequence(config.seed).spawn(2)]
-    singles = [InProcessArm(dataclasses.replace(config, seed=s)) for s in seeds]
-    batch.reset(np.arange(2))
-    for arm in singles:
-        arm.reset()
-    rng = np.random.default_rng(1)
-    for _ in range(5):
-        inc = _increments(rng, 2, 0.05)
-        reading = batch.step(np.arange(2), inc)
-        for i, arm in enumerate(singles):
-            np.testing.assert_allclose(reading.joint_positions[i],
-                                       arm.step(inc[i]).joint_positions, atol=1e-12)

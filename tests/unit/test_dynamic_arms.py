@@ -1,5 +1,6 @@
-"""DynamicArms: N arms of one ``mujoco.batch.Batch`` end each step where N ``UR5eSim``
-given the same increments end, bit for bit."""
+"""DynamicArms, and the trainer's dynamic arm batch on them: N arms of one
+``mujoco.batch.Batch`` end each step where N ``UR5eSim`` given the same increments end, bit
+for bit."""
 
 from __future__ import annotations
 
