@@ -55,7 +55,7 @@ class InProcessArmBatch:
     def _check(self, indices: np.ndarray, increments: np.ndarray | None = None) -> None:
         if indices.ndim != 1 or (indices.size and (indices.min() < 0 or indices.max() >= self.n)):
             raise ValueError(f"arm indices must lie in [0, {self.n}), got {indices.tolist()}")
-        if np.unique(indices).size != indices.size:
+        if len(set(indices.tolist())) != indices.size:  # a set: cheaper than np.unique here
             raise ValueError(f"arm indices must be distinct, got {indices.tolist()}")
         if increments is not None:
             if increments.shape != (len(indices), NUM_JOINTS):
@@ -103,6 +103,4 @@ class InProcessArmBatch:
         return np.concatenate([positions, quats], axis=1)
 
     def close(self) -> None:
-        """Release the dynamic arms' rollout object (idempotent)."""
-        if self._dynamic is not None:
-            self._dynamic.close()
+        """Nothing to release in process."""

@@ -122,6 +122,3 @@ class DynamicArms:
         near = np.max(np.abs(self._qpos[rows] - goal), axis=1) <= cfg.settle_position_tol
         still = np.max(np.abs(self._qvel[rows]), axis=1) <= cfg.settle_velocity_tol
         return near & still
-
-    def close(self) -> None:
-        """Nothing to release: the batch runs on the calling thread."""
